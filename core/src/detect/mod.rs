@@ -1,12 +1,24 @@
 //! Tree detection: boxes in the bird's-eye view, how they are scored against
-//! ground truth, and the classical baseline the learned 3D-ODN detector must
-//! beat. (The network itself follows; see the perception issue.)
+//! ground truth, the classical baseline the learned 3D-ODN detector must
+//! beat, and the lift of bird's-eye boxes to 3D trees.
+//!
+//! Every detector implements [`TreeDetector`]; the pipeline takes any of them
+//! and lifts what it finds with [`lift_to_3d`].
 
 pub mod baseline;
+pub mod head;
 pub mod metrics;
+pub mod net;
+pub mod odn;
+pub mod train;
 
 pub use baseline::{detect_chm_maxima, ChmParams};
 pub use metrics::{evaluate, DetectionScores};
+pub use net::OdnConfig;
+pub use odn::OdnDetector;
+
+use crate::cloud::PointCloud;
+use crate::ground::TerrainModel;
 
 /// An axis-aligned box in the bird's-eye view, metres, in the cloud's local frame.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -49,6 +61,155 @@ pub struct Detection {
     pub bev: BevBox,
     /// Confidence, 0 to 1 (higher first when ranking).
     pub score: f32,
+}
+
+/// Why detection failed.
+#[derive(Debug, thiserror::Error)]
+pub enum DetectError {
+    /// The local-map encoding refused the map or its parameters.
+    #[error(transparent)]
+    Bev(#[from] crate::bev::BevError),
+    /// The detector's weights could not be used.
+    #[error("detector weights: {0}")]
+    Weights(String),
+}
+
+/// Anything that finds tree crowns in a map whose ground is known.
+pub trait TreeDetector: Sync {
+    /// A short name for reports (`"3d-odn"`, `"chm-maxima"`).
+    fn name(&self) -> &'static str;
+    /// Bird's-eye crown boxes in `cloud`'s local frame, one per tree.
+    /// `terrain` is the ground stage's model, for height above ground.
+    ///
+    /// # Errors
+    /// When the map cannot be encoded or the model cannot run.
+    fn detect(&self, cloud: &PointCloud, terrain: &TerrainModel) -> Result<Vec<Detection>, DetectError>;
+}
+
+impl TreeDetector for ChmParams {
+    fn name(&self) -> &'static str {
+        "chm-maxima"
+    }
+    fn detect(&self, cloud: &PointCloud, terrain: &TerrainModel) -> Result<Vec<Detection>, DetectError> {
+        Ok(detect_chm_maxima(cloud, terrain, self))
+    }
+}
+
+/// The detector the product ships: what `orchard process` and the service use
+/// unless told otherwise.
+#[must_use]
+pub fn default_detector() -> Box<dyn TreeDetector> {
+    Box::new(ChmParams::default())
+}
+
+/// A detected tree in 3D: the product's per-tree record.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Tree {
+    /// Id, unique within one map version, numbered from 1 in descending score.
+    pub id: u32,
+    /// Centre of the crown box in x and y; z is the ground under it (the trunk's foot).
+    pub centre: [f32; 3],
+    /// Smallest corner of the 3D box.
+    pub min: [f32; 3],
+    /// Largest corner of the 3D box.
+    pub max: [f32; 3],
+    /// Detector confidence, 0 to 1.
+    pub score: f32,
+    /// Highest point above the ground under the centre, metres.
+    pub height: f32,
+    /// Crown diameter: the mean of the box's x and y sides, metres.
+    pub crown_diameter: f32,
+}
+
+impl Tree {
+    /// The bird's-eye footprint.
+    #[must_use]
+    pub fn bev(&self) -> BevBox {
+        BevBox { min: [self.min[0], self.min[1]], max: [self.max[0], self.max[1]] }
+    }
+}
+
+/// Lifts bird's-eye detections to 3D (3D-ODN's last step): each box's z range
+/// runs from the lowest to the highest point inside its footprint. Boxes with
+/// no point inside are dropped. Ids follow descending score from 1.
+///
+/// One pass over the points through a uniform grid of box indices, so the
+/// cost is O(points + boxes) for crown-sized boxes.
+#[must_use]
+pub fn lift_to_3d(cloud: &PointCloud, terrain: &TerrainModel, detections: &[Detection]) -> Vec<Tree> {
+    if detections.is_empty() || cloud.is_empty() {
+        return Vec::new();
+    }
+    let mut order: Vec<usize> = (0..detections.len()).collect();
+    order.sort_by(|&a, &b| detections[b].score.total_cmp(&detections[a].score));
+    // Bucket boxes by a 2 m grid over the union of their extents.
+    const CELL: f32 = 2.0;
+    let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+    for d in detections {
+        for k in 0..2 {
+            lo[k] = lo[k].min(d.bev.min[k]);
+            hi[k] = hi[k].max(d.bev.max[k]);
+        }
+    }
+    if !(lo[0].is_finite() && lo[1].is_finite() && hi[0].is_finite() && hi[1].is_finite()) {
+        return Vec::new();
+    }
+    #[expect(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "finite, clamped grid sizes")]
+    let dims = [((hi[0] - lo[0]) / CELL) as usize + 1, ((hi[1] - lo[1]) / CELL) as usize + 1];
+    if dims[0].saturating_mul(dims[1]) > 50_000_000 {
+        return Vec::new();
+    }
+    let cell_of = |x: f32, y: f32| -> Option<usize> {
+        let (cx, cy) = ((x - lo[0]) / CELL, (y - lo[1]) / CELL);
+        #[expect(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "checked non-negative and in range")]
+        (cx >= 0.0 && cy >= 0.0 && (cx as usize) < dims[0] && (cy as usize) < dims[1]).then(|| cy as usize * dims[0] + cx as usize)
+    };
+    let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); dims[0] * dims[1]];
+    for (i, d) in detections.iter().enumerate() {
+        let (Some(a), Some(b)) = (cell_of(d.bev.min[0], d.bev.min[1]), cell_of(d.bev.max[0], d.bev.max[1])) else { continue };
+        let (ax, ay, bx, by) = (a % dims[0], a / dims[0], b % dims[0], b / dims[0]);
+        for cy in ay..=by {
+            for cx in ax..=bx {
+                #[expect(clippy::cast_possible_truncation, reason = "detections fit u32")]
+                buckets[cy * dims[0] + cx].push(i as u32);
+            }
+        }
+    }
+    let mut zr = vec![[f32::INFINITY, f32::NEG_INFINITY]; detections.len()];
+    let (xs, ys, zs) = (cloud.x(), cloud.y(), cloud.z());
+    for p in 0..xs.len() {
+        let Some(c) = cell_of(xs[p], ys[p]) else { continue };
+        for &i in &buckets[c] {
+            let b = &detections[i as usize].bev;
+            if xs[p] >= b.min[0] && xs[p] <= b.max[0] && ys[p] >= b.min[1] && ys[p] <= b.max[1] {
+                let r = &mut zr[i as usize];
+                r[0] = r[0].min(zs[p]);
+                r[1] = r[1].max(zs[p]);
+            }
+        }
+    }
+    let mut trees = Vec::with_capacity(detections.len());
+    for &i in &order {
+        let [z0, z1] = zr[i];
+        if z0 > z1 {
+            continue;
+        }
+        let b = detections[i].bev;
+        let (cx, cy) = ((b.min[0] + b.max[0]) / 2.0, (b.min[1] + b.max[1]) / 2.0);
+        let ground = terrain.height_at(cx, cy).unwrap_or(z0);
+        #[expect(clippy::cast_possible_truncation, reason = "detections fit u32")]
+        let id = trees.len() as u32 + 1;
+        trees.push(Tree {
+            id,
+            centre: [cx, cy, ground],
+            min: [b.min[0], b.min[1], z0],
+            max: [b.max[0], b.max[1], z1],
+            score: detections[i].score,
+            height: (z1 - ground).max(0.0),
+            crown_diameter: ((b.max[0] - b.min[0]) + (b.max[1] - b.min[1])) / 2.0,
+        });
+    }
+    trees
 }
 
 #[cfg(test)]

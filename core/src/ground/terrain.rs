@@ -20,6 +20,15 @@ impl TerrainModel {
         Self { origin, resolution, width, height, z }
     }
 
+    /// A model from a grid made elsewhere (a survey's DTM, a flat test
+    /// ground): `None` unless `z.len() == width * height`, both are at least
+    /// 1 and the resolution is positive and finite.
+    #[must_use]
+    pub fn from_grid(origin: [f64; 2], resolution: f64, width: usize, height: usize, z: Vec<f32>) -> Option<Self> {
+        (width >= 1 && height >= 1 && z.len() == width.checked_mul(height)? && resolution.is_finite() && resolution > 0.0)
+            .then(|| Self::new(origin, resolution, width, height, z))
+    }
+
     /// Position of node (0, 0).
     #[must_use]
     pub fn origin(&self) -> [f64; 2] {

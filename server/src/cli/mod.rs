@@ -3,7 +3,10 @@
 mod eval;
 mod ground;
 mod info;
+mod keys;
+mod serve;
 mod synth;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -26,6 +29,13 @@ enum Command {
     Eval(eval::EvalCommand),
     /// Simulate a LiDAR survey of an orchard and write the map with its ground truth.
     Synth(synth::SynthArgs),
+    /// Train the 3D-ODN tree detector on simulator scenes and write its weights.
+    Train(train::TrainArgs),
+    /// Run the map service: uploads, processing jobs, maps and routes over HTTP.
+    Serve(serve::ServeArgs),
+    /// Manage the service's API keys.
+    #[command(subcommand)]
+    Keys(keys::KeysCommand),
 }
 
 /// Runs the chosen subcommand.
@@ -35,5 +45,8 @@ pub(crate) fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Ground(args) => ground::run(&args),
         Command::Eval(cmd) => eval::run(&cmd),
         Command::Synth(args) => synth::run(&args),
+        Command::Serve(args) => serve::run(args),
+        Command::Keys(cmd) => keys::run(cmd),
+        Command::Train(args) => train::run(&args),
     }
 }

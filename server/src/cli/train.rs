@@ -1,0 +1,137 @@
+//! `orchard train`: trains the 3D-ODN tree detector on simulator scenes and
+//! writes the weights (with their configuration and metrics inside) plus a
+//! JSON copy of the training record beside them.
+
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context as _;
+use clap::Args;
+use orchard_core::detect::odn::encode_weights;
+use orchard_core::detect::train::{train, TrainEvent, TrainParams};
+use orchard_core::synth::Family;
+
+/// Arguments of `orchard train`. Defaults are the shipped model's.
+#[derive(Debug, Args)]
+pub(crate) struct TrainArgs {
+    /// Where to write the weights.
+    #[arg(long, default_value = "core/weights/odn.bin")]
+    out: PathBuf,
+    /// Families to train on (comma separated); greenhouse is held out by default.
+    #[arg(long, value_delimiter = ',', default_value = "structured,trellis,upland,unstructured")]
+    families: Vec<Family>,
+    /// Training scenes per family.
+    #[arg(long, default_value_t = TrainParams::default().scenes_per_family)]
+    scenes: usize,
+    /// Validation scenes per family.
+    #[arg(long, default_value_t = TrainParams::default().val_scenes_per_family)]
+    val_scenes: usize,
+    /// Density and scale variants per training scene.
+    #[arg(long, default_value_t = TrainParams::default().variants)]
+    variants: usize,
+    /// Scene side, metres.
+    #[arg(long, default_value_t = TrainParams::default().scene_size_m)]
+    scene_size: f32,
+    /// Epochs at most.
+    #[arg(long, default_value_t = TrainParams::default().epochs)]
+    epochs: usize,
+    /// Tiles per step.
+    #[arg(long, default_value_t = TrainParams::default().batch)]
+    batch: usize,
+    /// Peak learning rate.
+    #[arg(long, default_value_t = TrainParams::default().lr)]
+    lr: f64,
+    /// Wall-clock budget, minutes, data generation included.
+    #[arg(long, default_value_t = TrainParams::default().max_minutes)]
+    minutes: f64,
+    /// Basic blocks in stages C3, C4, C5 (e.g. 2,2,2 for the ResNet-18 class).
+    #[arg(long, value_delimiter = ',', num_args = 3)]
+    blocks: Option<Vec<usize>>,
+    /// Channels of stages C3, C4, C5.
+    #[arg(long, value_delimiter = ',', num_args = 3)]
+    widths: Option<Vec<usize>>,
+    /// PANet channels.
+    #[arg(long)]
+    neck: Option<usize>,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = TrainParams::default().seed)]
+    seed: u64,
+}
+
+pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<()> {
+    let mut p = TrainParams {
+        families: args.families.clone(),
+        scenes_per_family: args.scenes,
+        val_scenes_per_family: args.val_scenes,
+        variants: args.variants,
+        scene_size_m: args.scene_size,
+        epochs: args.epochs,
+        batch: args.batch,
+        lr: args.lr,
+        max_minutes: args.minutes,
+        seed: args.seed,
+        ..TrainParams::default()
+    };
+    if let Some(b) = &args.blocks {
+        p.config.blocks = [b[0], b[1], b[2]];
+    }
+    if let Some(w) = &args.widths {
+        p.config.widths = [w[0], w[1], w[2]];
+    }
+    if let Some(n) = args.neck {
+        p.config.neck = n;
+    }
+    eprintln!("training 3D-ODN {} on {} for at most {} epochs / {:.0} min", p.config.name(), family_list(&p.families), p.epochs, p.max_minutes);
+    let start = Instant::now();
+    let mut last_print = Instant::now();
+    let mut stderr = std::io::stderr();
+    let (model, mut header) = train(&p, &mut |e| match e {
+        TrainEvent::Scene { done, total, tiles } => {
+            let _ = write!(stderr, "\rdata  {done}/{total} scenes, {tiles} tiles, {:.0} s   ", start.elapsed().as_secs_f64());
+            if done == total {
+                let _ = writeln!(stderr);
+            }
+        }
+        TrainEvent::Step { epoch, step, steps, loss } => {
+            if last_print.elapsed().as_millis() > 500 || step == steps {
+                last_print = Instant::now();
+                let bar = progress_bar(*step, *steps, 30);
+                let _ = write!(stderr, "\repoch {epoch:>3} [{bar}] {step}/{steps} loss {loss:.3}  {:.0} s   ", start.elapsed().as_secs_f64());
+            }
+        }
+        TrainEvent::Epoch(r) => {
+            let _ = writeln!(stderr, "\repoch {:>3} loss {:.4}  val mIoU {:.3}  val F1 {:.3}  at {:.0} s{:40}", r.epoch, r.loss, r.val_miou, r.val_f1, r.elapsed_s, "");
+        }
+    })?;
+    let command: Vec<String> = std::env::args().collect();
+    if let Some(obj) = header.training.as_object_mut() {
+        obj.insert("command".into(), serde_json::json!(command.join(" ")));
+    }
+    let bytes = encode_weights(&model, &header)?;
+    if let Some(dir) = args.out.parent() {
+        std::fs::create_dir_all(dir).ok();
+    }
+    let tmp = args.out.with_extension("bin.tmp");
+    std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, &args.out).with_context(|| format!("renaming to {}", args.out.display()))?;
+    let json_path = args.out.with_extension("json");
+    std::fs::write(&json_path, serde_json::to_vec_pretty(&header)?).with_context(|| format!("writing {}", json_path.display()))?;
+    println!(
+        "wrote {} ({:.1} MB) and {} after {:.1} min",
+        args.out.display(),
+        bytes.len() as f64 / 1e6,
+        json_path.display(),
+        start.elapsed().as_secs_f64() / 60.0
+    );
+    Ok(())
+}
+
+fn family_list(f: &[Family]) -> String {
+    f.iter().map(|f| f.name()).collect::<Vec<_>>().join(", ")
+}
+
+fn progress_bar(done: usize, total: usize, width: usize) -> String {
+    let filled = (done * width).checked_div(total).unwrap_or(width).min(width);
+    format!("{}{}", "#".repeat(filled), "-".repeat(width - filled))
+}

@@ -66,6 +66,7 @@ CREATE TABLE trees (
     score          REAL NOT NULL,
     height         REAL NOT NULL,
     crown_diameter REAL NOT NULL,
+    row_id         INTEGER,                             -- the row it belongs to, if any
     PRIMARY KEY (map_id, version, tree_id),
     FOREIGN KEY (map_id, version) REFERENCES map_versions(map_id, version) ON DELETE CASCADE
 );

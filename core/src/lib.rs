@@ -26,5 +26,11 @@ pub mod detect;
 pub mod ground;
 pub mod io;
 pub mod synth;
+// Issue 5: semantics, rows, the navigation graph, routes and the whole pipeline.
+pub mod graph;
+pub mod pipeline;
+pub mod route;
+pub mod rows;
+pub mod semantic;
 
 pub use cloud::{Aabb, PointCloud};

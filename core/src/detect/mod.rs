@@ -95,11 +95,17 @@ impl TreeDetector for ChmParams {
     }
 }
 
-/// The detector the product ships: what `orchard process` and the service use
-/// unless told otherwise.
+/// The detector the product ships: 3D-ODN with the weights built into the
+/// binary (`core/weights/odn.bin`), what `orchard process` and the service
+/// use unless told otherwise. Should those weights fail to load (a build
+/// made without them), the canopy-height-model baseline stands in; its
+/// [`TreeDetector::name`] says so in every report.
 #[must_use]
 pub fn default_detector() -> Box<dyn TreeDetector> {
-    Box::new(ChmParams::default())
+    match OdnDetector::shipped() {
+        Ok(d) => Box::new(d),
+        Err(_) => Box::new(ChmParams::default()),
+    }
 }
 
 /// A detected tree in 3D: the product's per-tree record.
@@ -225,5 +231,28 @@ mod tests {
         let b = BevBox { min: [1.0, 0.0], max: [3.0, 2.0] };
         assert!((a.iou(&b) - 1.0 / 3.0).abs() < 1e-6);
         assert_eq!(BevBox::around(1.0, 1.0, 2.0), a);
+    }
+
+    #[test]
+    fn lift_takes_the_z_range_of_points_inside_each_footprint() {
+        let cloud = PointCloud::from_columns(
+            vec![0.5, 0.6, 0.7, 5.0, 5.1, 9.0],
+            vec![0.5, 0.6, 0.7, 5.0, 5.1, 9.0],
+            vec![0.1, 2.0, 3.5, 0.3, 1.2, 7.0],
+            None,
+        )
+        .expect("cloud");
+        let terrain = TerrainModel::from_grid([0.0, 0.0], 1.0, 11, 11, vec![0.1; 121]).expect("grid");
+        let dets = [
+            Detection { bev: BevBox { min: [0.0, 0.0], max: [1.0, 1.0] }, score: 0.4 },
+            Detection { bev: BevBox { min: [4.5, 4.5], max: [5.5, 5.5] }, score: 0.9 },
+            Detection { bev: BevBox { min: [20.0, 20.0], max: [21.0, 21.0] }, score: 0.99 },
+        ];
+        let trees = lift_to_3d(&cloud, &terrain, &dets);
+        assert_eq!(trees.len(), 2, "the empty box is dropped");
+        assert_eq!((trees[0].id, trees[0].score), (1, 0.9), "ids follow the score");
+        assert_eq!((trees[0].min[2], trees[0].max[2]), (0.3, 1.2));
+        assert_eq!((trees[1].min[2], trees[1].max[2]), (0.1, 3.5));
+        assert!((trees[1].height - 3.4).abs() < 1e-5 && (trees[1].crown_diameter - 1.0).abs() < 1e-6);
     }
 }

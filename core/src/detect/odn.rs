@@ -170,6 +170,19 @@ impl OdnDetector {
         Ok(Self { model: model.valid(), header, device })
     }
 
+    /// A detector from a network in memory (just trained, or freshly
+    /// initialised for speed measurements, where weights do not matter).
+    ///
+    /// # Errors
+    /// When the header's shape and encoding disagree.
+    pub fn from_model(model: &Odn, header: WeightsHeader) -> Result<Self, DetectError> {
+        header.config.validate().map_err(DetectError::Weights)?;
+        if header.config.cells != header.bev.cells {
+            return Err(DetectError::Weights(format!("network takes {} cells, encoding makes {}", header.config.cells, header.bev.cells)));
+        }
+        Ok(Self { model: model.valid(), header, device: Device::flex() })
+    }
+
     /// The header read from the weights.
     #[must_use]
     pub fn header(&self) -> &WeightsHeader {

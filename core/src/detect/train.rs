@@ -83,7 +83,7 @@ impl Default for TrainParams {
             variants: 2,
             scene_size_m: 40.0,
             min_keep: 0.05,
-            epochs: 30,
+            epochs: 9,
             batch: 16,
             lr: 2e-3,
             max_minutes: 55.0,

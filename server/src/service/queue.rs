@@ -164,8 +164,6 @@ impl Worker {
         };
         self.queue.publish(&job.id);
         let span = tracing::info_span!("job", job.id = %job.id, map.id = %job.map_id, attempt = job.attempts);
-        let _entered = span.enter();
-        drop(_entered);
         let id = job.id.clone();
         let result = tracing::Instrument::instrument(self.execute(job), span).await;
         self.queue.lock_cancels().remove(&id);
@@ -231,7 +229,7 @@ impl Worker {
         std::thread::Builder::new()
             .name(format!("orchard-job-{}", self.index))
             .spawn(move || {
-                let progress = |stage: &str, overall: f64, timings: String| {
+                let progress = move |stage: &str, overall: f64, timings: String| {
                     let _ = progress_tx.send((stage.to_owned(), overall, timings));
                     !cancel.load(Ordering::SeqCst) && !stopping.load(Ordering::SeqCst)
                 };

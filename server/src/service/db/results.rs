@@ -3,7 +3,6 @@
 //! written in one transaction by [`commit_version`]; until it commits,
 //! readers see the previous `maps.current_version`.
 
-use orchard_core::detect::Tree;
 use sqlx::{SqliteConnection, SqliteExecutor};
 
 use super::NOW;
@@ -29,6 +28,27 @@ pub struct VersionRow {
     pub report: String,
     /// RFC 3339.
     pub created_at: String,
+}
+
+/// A tree as stored and sent: map frame.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct TreeRecord {
+    /// Id within the version.
+    pub id: u32,
+    /// Crown centre in x and y, ground height under it in z.
+    pub centre: [f64; 3],
+    /// Smallest corner of the 3D box.
+    pub min: [f64; 3],
+    /// Largest corner of the 3D box.
+    pub max: [f64; 3],
+    /// Detector confidence.
+    pub score: f32,
+    /// Height above ground, metres.
+    pub height: f32,
+    /// Crown diameter, metres.
+    pub crown_diameter: f32,
+    /// The row it belongs to.
+    pub row_id: Option<u32>,
 }
 
 /// A row of trees or a graph element with an id, coordinates and its JSON.
@@ -64,7 +84,7 @@ pub struct NewVersion<'a> {
     /// Report, JSON.
     pub report: &'a str,
     /// Trees.
-    pub trees: &'a [Tree],
+    pub trees: &'a [TreeRecord],
     /// Rows: id, unused, unused, JSON.
     pub rows: &'a [Record],
     /// Nodes: id, x, y, JSON.
@@ -101,23 +121,24 @@ pub async fn commit_version(conn: &mut SqliteConnection, v: &NewVersion<'_>) -> 
     for t in v.trees {
         sqlx::query(
             "INSERT INTO trees (map_id, version, tree_id, x, y, z, min_x, min_y, min_z, max_x, max_y, max_z, score, height, \
-             crown_diameter) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             crown_diameter, row_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(v.map_id)
         .bind(version)
         .bind(i64::from(t.id))
-        .bind(f64::from(t.centre[0]))
-        .bind(f64::from(t.centre[1]))
-        .bind(f64::from(t.centre[2]))
-        .bind(f64::from(t.min[0]))
-        .bind(f64::from(t.min[1]))
-        .bind(f64::from(t.min[2]))
-        .bind(f64::from(t.max[0]))
-        .bind(f64::from(t.max[1]))
-        .bind(f64::from(t.max[2]))
+        .bind(t.centre[0])
+        .bind(t.centre[1])
+        .bind(t.centre[2])
+        .bind(t.min[0])
+        .bind(t.min[1])
+        .bind(t.min[2])
+        .bind(t.max[0])
+        .bind(t.max[1])
+        .bind(t.max[2])
         .bind(f64::from(t.score))
         .bind(f64::from(t.height))
         .bind(f64::from(t.crown_diameter))
+        .bind(t.row_id.map(i64::from))
         .execute(&mut *conn)
         .await?;
     }
@@ -189,10 +210,10 @@ pub async fn versions(db: impl SqliteExecutor<'_>, map_id: &str) -> Result<Vec<V
 ///
 /// # Errors
 /// Database errors.
-pub async fn trees(db: impl SqliteExecutor<'_>, map_id: &str, version: i64) -> Result<Vec<Tree>, sqlx::Error> {
-    type TreeTuple = (i64, f64, f64, f64, f64, f64, f64, f64, f64, f64, f64, f64, f64);
+pub async fn trees(db: impl SqliteExecutor<'_>, map_id: &str, version: i64) -> Result<Vec<TreeRecord>, sqlx::Error> {
+    type TreeTuple = (i64, f64, f64, f64, f64, f64, f64, f64, f64, f64, f64, f64, f64, Option<i64>);
     let rows: Vec<TreeTuple> = sqlx::query_as(
-        "SELECT tree_id, x, y, z, min_x, min_y, min_z, max_x, max_y, max_z, score, height, crown_diameter \
+        "SELECT tree_id, x, y, z, min_x, min_y, min_z, max_x, max_y, max_z, score, height, crown_diameter, row_id \
          FROM trees WHERE map_id = ? AND version = ? ORDER BY tree_id",
     )
     .bind(map_id)
@@ -202,14 +223,15 @@ pub async fn trees(db: impl SqliteExecutor<'_>, map_id: &str, version: i64) -> R
     #[expect(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "stored from u32 and f32 values")]
     let trees = rows
         .into_iter()
-        .map(|r| Tree {
+        .map(|r| TreeRecord {
             id: r.0 as u32,
-            centre: [r.1 as f32, r.2 as f32, r.3 as f32],
-            min: [r.4 as f32, r.5 as f32, r.6 as f32],
-            max: [r.7 as f32, r.8 as f32, r.9 as f32],
+            centre: [r.1, r.2, r.3],
+            min: [r.4, r.5, r.6],
+            max: [r.7, r.8, r.9],
             score: r.10 as f32,
             height: r.11 as f32,
             crown_diameter: r.12 as f32,
+            row_id: r.13.map(|v| v as u32),
         })
         .collect();
     Ok(trees)

@@ -44,7 +44,7 @@ pub(super) async fn current(state: &AppState, id: &str) -> AppResult<VersionRow>
 async fn trees(State(state): State<AppState>, _: Reader, AppPath(id): AppPath<String>, headers: HeaderMap) -> AppResult<Response> {
     let v = current(&state, &id).await?;
     let trees = db::results::trees(&state.db, &id, v.version).await?;
-    let body = serde_json::json!({ "map_id": id, "version": v.version, "detector": v.detector, "trees": trees });
+    let body = serde_json::json!({ "map_id": id, "version": v.version, "frame": "map", "detector": v.detector, "trees": trees });
     Ok(respond(&headers, &etag(&v.etag, "trees"), "application/json", body.to_string()))
 }
 
@@ -52,7 +52,17 @@ async fn rows(State(state): State<AppState>, _: Reader, AppPath(id): AppPath<Str
     let v = current(&state, &id).await?;
     let rows: Vec<serde_json::Value> =
         db::results::rows(&state.db, &id, v.version).await?.iter().filter_map(|r| serde_json::from_str(r).ok()).collect();
-    let body = serde_json::json!({ "map_id": id, "version": v.version, "rows": rows });
+    let report: serde_json::Value = serde_json::from_str(&v.report).unwrap_or_default();
+    let row_map = &report["row_map"];
+    let body = serde_json::json!({
+        "map_id": id,
+        "version": v.version,
+        "frame": "map",
+        "direction": row_map["direction"],
+        "spacing_m": row_map["spacing_m"],
+        "rows": rows,
+        "corridors": row_map["corridors"],
+    });
     Ok(respond(&headers, &etag(&v.etag, "rows"), "application/json", body.to_string()))
 }
 

@@ -1,0 +1,329 @@
+//! Building the graph from rows, corridors and the traversability grid.
+
+use std::collections::HashMap;
+
+use super::{dubins, Edge, EdgeClass, GraphError, GraphParams, Lane, NavGraph, Node, NodeKind, Piece, Pose, RowFootprint, Side, VehicleKind, VehicleProfile};
+use crate::rows::{polyline_dist, Corridor, RowMap, RowTree};
+use crate::semantic::{CellState, Occupancy};
+
+/// Sampling step when checking that geometry clears rows and obstacles, metres.
+const CHECK_STEP_M: f32 = 0.2;
+/// Step by which turn-around points are pushed outward, metres.
+const TP_STEP_M: f32 = 0.25;
+
+/// Builds the navigation graph (see the module docs).
+///
+/// # Parameters
+/// - `rows`: rows, corridors and headland depths.
+/// - `trees`: the trees the rows name (ids and positions, local frame).
+/// - `grid`: the traversability grid, or `None` to check geometry only
+///   against the rows.
+/// - `origin`: the cloud's origin, stored for map-frame exports.
+///
+/// # Errors
+/// [`GraphError::NoRows`], [`GraphError::UnknownTree`], [`GraphError::InvalidParameter`].
+pub fn build(rows: &RowMap, trees: &[RowTree], grid: Option<&Occupancy>, origin: [f64; 3], params: &GraphParams) -> Result<NavGraph, GraphError> {
+    params.vehicle.validate()?;
+    if rows.rows.is_empty() {
+        return Err(GraphError::NoRows);
+    }
+    let pos: HashMap<u32, [f32; 2]> = trees.iter().map(|t| (t.id, t.xy)).collect();
+    for r in &rows.rows {
+        if let Some(&t) = r.tree_ids.iter().find(|t| !pos.contains_key(t)) {
+            return Err(GraphError::UnknownTree { row: r.id, tree: t });
+        }
+    }
+    let mut b = Builder::new(rows, grid, origin, params);
+    for c in &rows.corridors {
+        b.corridor(c, &pos);
+    }
+    match params.vehicle.kind {
+        VehicleKind::DifferentialDrive => b.pivot_headlands(),
+        VehicleKind::Ackermann => b.dubins_headlands(),
+    }
+    Ok(b.finish())
+}
+
+/// Where a lane meets the headland: its end node and the end's pose outward.
+#[derive(Debug, Clone, Copy)]
+struct LaneEnd {
+    node: u32,
+    corridor: usize,
+    /// 0 at the corridor start, 1 at its end.
+    end: usize,
+    /// True when the lane leaves the corridor here.
+    exit: bool,
+}
+
+struct Builder<'a> {
+    rows: &'a RowMap,
+    grid: Option<&'a Occupancy>,
+    vehicle: VehicleProfile,
+    reach: u32,
+    g: NavGraph,
+    lane_ends: Vec<LaneEnd>,
+}
+
+impl<'a> Builder<'a> {
+    fn new(rows: &'a RowMap, grid: Option<&'a Occupancy>, origin: [f64; 3], params: &GraphParams) -> Self {
+        let footprints = rows.rows.iter().map(|r| RowFootprint { id: r.id, polyline: r.polyline.clone(), half_width_m: 0.5 * r.mean_crown_m }).collect();
+        let bounds = grid.map_or_else(|| bounds_of(rows), Occupancy::bounds);
+        let g = NavGraph { origin, vehicle: params.vehicle, direction: rows.direction, nodes: Vec::new(), edges: Vec::new(), rows: footprints, lanes: Vec::new(), bounds };
+        Self { rows, grid, vehicle: params.vehicle, reach: params.ackermann_reach, g, lane_ends: Vec::new() }
+    }
+
+    fn node(&mut self, pose: Pose, kind: NodeKind, corridor: Option<u32>) -> u32 {
+        #[expect(clippy::cast_possible_truncation, reason = "graphs are far below 4 billion nodes")]
+        let id = self.g.nodes.len() as u32;
+        self.g.nodes.push(Node { id, pose, kind, tree_id: None, row_id: None, side: None, corridor_id: corridor });
+        id
+    }
+
+    fn edge(&mut self, from: u32, to: u32, geometry: Vec<Piece>, class: EdgeClass, row_id: Option<u32>, corridor_id: Option<u32>) {
+        let v = &self.vehicle;
+        let length_m: f32 = geometry.iter().map(Piece::length).sum();
+        let speed_mps = match class {
+            EdgeClass::Aisle => v.aisle_speed_mps,
+            EdgeClass::Headland => v.headland_speed_mps,
+            EdgeClass::Turn => v.turn_speed_mps,
+        };
+        let pivot: f32 = geometry.iter().filter(|p| matches!(p, Piece::Pivot { .. })).map(|p| dubins::total_turn(std::slice::from_ref(p))).sum();
+        // A pivot costs its rotation plus one second to stop and start.
+        let cost_s = length_m / speed_mps + if pivot > 0.0 { pivot / v.pivot_rate_rad_s + 1.0 } else { 0.0 };
+        self.g.edges.push(Edge { id: 0, from, to, length_m, geometry, speed_mps, cost_s, class, row_id, corridor_id });
+    }
+
+    /// Lanes, access points and aisle edges of one corridor.
+    fn corridor(&mut self, c: &Corridor, pos: &HashMap<u32, [f32; 2]>) {
+        let two_way = c.width_m >= self.vehicle.two_way_width_m() || c.left_row.is_none() || c.right_row.is_none();
+        let forward = c.id % 2 == 0 || two_way;
+        let backward = c.id % 2 == 1 || two_way;
+        let line = &c.centreline;
+        // Access points: (arc position, point, tree, row, side).
+        let mut access: Vec<(f32, [f32; 2], u32, u32, Side)> = Vec::new();
+        for (row, side) in [(c.right_row, Side::Left), (c.left_row, Side::Right)] {
+            let Some(row) = row.and_then(|r| self.rows.rows.get(r as usize)) else { continue };
+            for &t in &row.tree_ids {
+                let Some(&xy) = pos.get(&t) else { continue };
+                let (s, p) = project(line, xy);
+                access.push((s, p, t, row.id, side));
+            }
+        }
+        access.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let cid = Some(c.id);
+        for (dir_forward, enabled) in [(true, forward), (false, backward)] {
+            if !enabled {
+                continue;
+            }
+            let mut chain: Vec<u32> = Vec::with_capacity(access.len() + 2);
+            let heading_at = |s: f32| {
+                let h = tangent(line, s);
+                if dir_forward { h } else { dubins::wrap(h + std::f32::consts::PI) }
+            };
+            let start = line[0];
+            let end = line[line.len() - 1];
+            let n0 = self.node(Pose::new(start[0], start[1], heading_at(0.0)), NodeKind::CorridorEnd, cid);
+            chain.push(n0);
+            for &(s, p, t, row, side) in &access {
+                let n = self.node(Pose::new(p[0], p[1], heading_at(s)), NodeKind::Access, cid);
+                let node = &mut self.g.nodes[n as usize];
+                node.tree_id = Some(t);
+                node.row_id = Some(row);
+                node.side = Some(side);
+                chain.push(n);
+            }
+            let n1 = self.node(Pose::new(end[0], end[1], heading_at(f32::INFINITY)), NodeKind::CorridorEnd, cid);
+            chain.push(n1);
+            if !dir_forward {
+                chain.reverse();
+            }
+            for w in chain.windows(2) {
+                let (a, b) = (self.g.nodes[w[0] as usize].pose, self.g.nodes[w[1] as usize].pose);
+                self.edge(w[0], w[1], vec![Piece::Line { from: [a.x, a.y], to: [b.x, b.y] }], EdgeClass::Aisle, None, cid);
+            }
+            let corridor = c.id as usize;
+            // Forward lanes enter at the start (end 0) and exit at the end (end 1).
+            self.lane_ends.push(LaneEnd { node: n0, corridor, end: 0, exit: !dir_forward });
+            self.lane_ends.push(LaneEnd { node: n1, corridor, end: 1, exit: dir_forward });
+        }
+        self.g.lanes.push(Lane { corridor_id: c.id, centreline: line.clone(), half_width_m: 0.5 * c.width_m.max(self.vehicle.width_m), forward, backward });
+    }
+
+    /// Whether the vehicle's centre may be at `p`: clear of every row
+    /// footprint by `margin` and, with a grid, on a free cell.
+    fn clear(&self, p: [f32; 2], margin: f32) -> bool {
+        let rows_clear = self.g.rows.iter().all(|r| polyline_dist(p, &r.polyline) >= r.half_width_m + margin);
+        rows_clear && self.grid.is_none_or(|g| g.state_at(p[0], p[1]) == CellState::Free)
+    }
+
+    fn pieces_clear(&self, pieces: &[Piece], margin: f32) -> bool {
+        let mut pts = Vec::new();
+        for p in pieces {
+            p.sample(CHECK_STEP_M, &mut pts);
+        }
+        pts.iter().all(|&p| self.clear(p, margin))
+    }
+
+    /// Differential drive: turn-around points with pivot edges.
+    fn pivot_headlands(&mut self) {
+        let n_corr = self.rows.corridors.len();
+        let r = self.vehicle.pivot_radius_m();
+        // Turn-around point per (corridor, end).
+        let mut tps: Vec<[Option<[f32; 2]>; 2]> = vec![[None, None]; n_corr];
+        for (k, c) in self.rows.corridors.iter().enumerate() {
+            for (e, end) in c.ends.iter().enumerate() {
+                let (s, co) = end.outward.sin_cos();
+                let mut d = 0.0;
+                while d + r <= end.headland_depth_m.max(0.0) + 1e-3 {
+                    let p = [end.point[0] + co * d, end.point[1] + s * d];
+                    let disc_ok = self.grid.is_none_or(|g| g.disc_is_free(p[0], p[1], r));
+                    if disc_ok && self.g.rows.iter().all(|row| polyline_dist(p, &row.polyline) >= row.half_width_m + r) {
+                        tps[k][e] = Some(p);
+                        break;
+                    }
+                    d += TP_STEP_M;
+                }
+            }
+        }
+        // Nodes at each turn-around point: arrivals and departures by heading.
+        let mut arrivals: HashMap<(usize, usize), Vec<u32>> = HashMap::new();
+        let mut departures: HashMap<(usize, usize), Vec<u32>> = HashMap::new();
+        let ends = self.lane_ends.clone();
+        for le in &ends {
+            let Some(tp) = tps[le.corridor][le.end] else { continue };
+            let cp = self.g.nodes[le.node as usize].pose;
+            let cid = Some(self.rows.corridors[le.corridor].id);
+            let line = vec![Piece::Line { from: [cp.x, cp.y], to: tp }];
+            if !self.pieces_clear(&line, self.vehicle.half_width_m()) {
+                continue;
+            }
+            if le.exit {
+                let h = heading_of([cp.x, cp.y], tp, cp.heading);
+                let n = self.node(Pose::new(tp[0], tp[1], h), NodeKind::TurnAround, cid);
+                self.edge(le.node, n, line, EdgeClass::Headland, None, cid);
+                arrivals.entry((le.corridor, le.end)).or_default().push(n);
+            } else {
+                let h = heading_of(tp, [cp.x, cp.y], cp.heading);
+                let n = self.node(Pose::new(tp[0], tp[1], h), NodeKind::TurnAround, cid);
+                self.edge(n, le.node, vec![Piece::Line { from: tp, to: [cp.x, cp.y] }], EdgeClass::Headland, None, cid);
+                departures.entry((le.corridor, le.end)).or_default().push(n);
+            }
+        }
+        // Along the headland between neighbouring turn-around points, both ways.
+        for e in 0..2 {
+            for k in 0..n_corr.saturating_sub(1) {
+                let (Some(a), Some(b)) = (tps[k][e], tps[k + 1][e]) else { continue };
+                for (from, to, fk, tk) in [(a, b, k, k + 1), (b, a, k + 1, k)] {
+                    let seg = vec![Piece::Line { from, to }];
+                    if !self.pieces_clear(&seg, self.vehicle.half_width_m()) {
+                        continue;
+                    }
+                    let h = heading_of(from, to, 0.0);
+                    let dep = self.node(Pose::new(from[0], from[1], h), NodeKind::TurnAround, Some(self.rows.corridors[fk].id));
+                    let arr = self.node(Pose::new(to[0], to[1], h), NodeKind::TurnAround, Some(self.rows.corridors[tk].id));
+                    let row = self.rows.corridors[k].left_row;
+                    self.edge(dep, arr, seg, EdgeClass::Headland, row, None);
+                    departures.entry((fk, e)).or_default().push(dep);
+                    arrivals.entry((tk, e)).or_default().push(arr);
+                }
+            }
+        }
+        // Pivots: every arrival to every departure at the same point.
+        for (key, arr) in &arrivals {
+            let Some(dep) = departures.get(key) else { continue };
+            for &a in arr {
+                for &d in dep {
+                    let (pa, pd) = (self.g.nodes[a as usize].pose, self.g.nodes[d as usize].pose);
+                    let piece = Piece::Pivot { at: [pa.x, pa.y], from_heading: pa.heading, to_heading: pd.heading };
+                    self.edge(a, d, vec![piece], EdgeClass::Turn, None, self.g.nodes[a as usize].corridor_id);
+                }
+            }
+        }
+    }
+
+    /// Ackermann: Dubins headland turns where they fit.
+    fn dubins_headlands(&mut self) {
+        let r = self.vehicle.min_turning_radius_m;
+        let margin = self.vehicle.half_width_m();
+        let ends = self.lane_ends.clone();
+        for x in ends.iter().filter(|l| l.exit) {
+            for y in ends.iter().filter(|l| !l.exit && l.end == x.end) {
+                if x.corridor.abs_diff(y.corridor) > self.reach as usize {
+                    continue;
+                }
+                let (a, b) = (self.g.nodes[x.node as usize].pose, self.g.nodes[y.node as usize].pose);
+                let Some((pieces, _)) = dubins::shortest(a, b, r) else { continue };
+                if self.pieces_clear(&pieces, margin) {
+                    let (lo, hi) = (x.corridor.min(y.corridor), x.corridor.max(y.corridor));
+                    let row = (lo < hi).then(|| self.rows.corridors[lo].left_row).flatten();
+                    self.edge(x.node, y.node, pieces, EdgeClass::Turn, row, None);
+                }
+            }
+        }
+    }
+
+    fn finish(mut self) -> NavGraph {
+        #[expect(clippy::cast_possible_truncation, reason = "graphs are far below 4 billion elements")]
+        let base = self.g.nodes.len() as u32;
+        for (i, e) in self.g.edges.iter_mut().enumerate() {
+            #[expect(clippy::cast_possible_truncation, reason = "graphs are far below 4 billion elements")]
+            let id = base + i as u32;
+            e.id = id;
+        }
+        self.g
+    }
+}
+
+fn heading_of(from: [f32; 2], to: [f32; 2], fallback: f32) -> f32 {
+    let (dx, dy) = (to[0] - from[0], to[1] - from[1]);
+    if dx.hypot(dy) < 1e-4 { fallback } else { dy.atan2(dx) }
+}
+
+/// Arc position of the foot of the perpendicular from `p` on `line`, and the foot.
+pub(crate) fn project(line: &[[f32; 2]], p: [f32; 2]) -> (f32, [f32; 2]) {
+    let mut best = (f32::INFINITY, 0.0, line[0]);
+    let mut s0 = 0.0;
+    for w in line.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let ab = [b[0] - a[0], b[1] - a[1]];
+        let l2 = ab[0] * ab[0] + ab[1] * ab[1];
+        let t = if l2 > 0.0 { (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / l2).clamp(0.0, 1.0) } else { 0.0 };
+        let q = [a[0] + t * ab[0], a[1] + t * ab[1]];
+        let d = (p[0] - q[0]).hypot(p[1] - q[1]);
+        let l = l2.sqrt();
+        if d < best.0 {
+            best = (d, s0 + t * l, q);
+        }
+        s0 += l;
+    }
+    (best.1, best.2)
+}
+
+/// Heading of `line`'s tangent at arc position `s` (clamped to the line).
+pub(crate) fn tangent(line: &[[f32; 2]], s: f32) -> f32 {
+    let mut s0 = 0.0;
+    let mut last = 0.0;
+    for w in line.windows(2) {
+        let (dx, dy) = (w[1][0] - w[0][0], w[1][1] - w[0][1]);
+        let l = dx.hypot(dy);
+        if l > 1e-6 {
+            last = dy.atan2(dx);
+            if s <= s0 + l {
+                return last;
+            }
+        }
+        s0 += l;
+    }
+    last
+}
+
+fn bounds_of(rows: &RowMap) -> [f32; 4] {
+    let mut b = [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
+    for c in &rows.corridors {
+        for p in c.centreline.iter().chain(c.ends.iter().map(|e| &e.point)) {
+            b = [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])];
+        }
+    }
+    let m = crate::rows::HEADLAND_PROBE_M.min(10.0);
+    [b[0] - m, b[1] - m, b[2] + m, b[3] + m]
+}

@@ -1,0 +1,8 @@
+//! Integration tests of the map service: the real server on a random port
+//! against a fresh database and data folder per test.
+
+mod api;
+mod crash;
+mod errors;
+mod helpers;
+mod spec;

@@ -138,14 +138,19 @@ fn bench(c: &mut Criterion) {
         // Per-query latency over all pairs, several passes.
         let mut times = Vec::new();
         let mut ok = 0;
+        let mut reasons = std::collections::BTreeMap::new();
         for _ in 0..5 {
             for q in &s.queries {
                 let t = Instant::now();
                 let r = s.router.route(black_box(q), &mut buf);
                 times.push(t.elapsed().as_secs_f64() * 1e6);
                 ok += usize::from(r.is_ok());
+                if let Err(e) = r {
+                    *reasons.entry(format!("{e:?}").split([' ', '{', '(']).next().unwrap_or("").to_owned()).or_insert(0usize) += 1;
+                }
             }
         }
+        println!("route {name}: refusals by reason (5 passes) {reasons:?}");
         let (p50, p99) = (percentile(&mut times, 0.5), percentile(&mut times, 0.99));
         println!("route {name}: {} queries, {} answered, p50 {p50:.1} us, p99 {p99:.1} us", times.len(), ok / 5);
         // Baseline: grid A* on the first 40 pairs.

@@ -217,7 +217,8 @@ fn validate(trees: &[RowTree], p: &RowParams) -> Result<(), RowError> {
 pub fn find_rows(trees: &[RowTree], grid: Option<&Occupancy>, params: &RowParams) -> Result<RowMap, RowError> {
     validate(trees, params)?;
     let groups = hough_rows(trees, params);
-    let groups = merge_collinear(trees, groups, params);
+    let mut groups = merge_collinear(trees, groups, params);
+    attach_stragglers(trees, &mut groups, params);
     if groups.is_empty() {
         return Err(RowError::NoRows { trees: trees.len() });
     }
@@ -384,13 +385,24 @@ fn end_direction(trees: &[RowTree], run: &[usize]) -> [f32; 2] {
     [d[0] / len, d[1] / len]
 }
 
-/// Grows `run` at both ends by tracking the next tree ahead.
+/// Median distance between neighbouring trees of `run` (in order).
+fn median_step(trees: &[RowTree], run: &[usize]) -> f32 {
+    let steps: Vec<f32> = run.windows(2).map(|w| {
+        let d = sub(trees[w[1]].xy, trees[w[0]].xy);
+        d[0].hypot(d[1])
+    }).collect();
+    median(steps).unwrap_or(0.0)
+}
+
+/// Grows `run` at both ends by tracking the next tree ahead; the largest
+/// gap is `max_gap_m` or 4.5 tree steps, whichever is longer.
 fn track(trees: &[RowTree], run: &mut Vec<usize>, assigned: &mut [bool], p: &RowParams) {
     for _end in 0..2 {
         loop {
             let dir = end_direction(trees, run);
             let Some(&last) = run.last() else { break };
             let e = trees[last].xy;
+            let max_gap = p.max_gap_m.max(4.5 * median_step(trees, run));
             let mut best: Option<(f32, usize)> = None;
             for (i, t) in trees.iter().enumerate() {
                 if assigned[i] {
@@ -399,7 +411,7 @@ fn track(trees: &[RowTree], run: &mut Vec<usize>, assigned: &mut [bool], p: &Row
                 let d = sub(t.xy, e);
                 let along = dot(d, dir);
                 let lateral = (d[0] * dir[1] - d[1] * dir[0]).abs();
-                if along > 0.05 && along <= p.max_gap_m && lateral <= p.line_tolerance_m + 0.12 * along {
+                if along > 0.05 && along <= max_gap && lateral <= p.line_tolerance_m + 0.12 * along {
                     let score = along + 3.0 * lateral;
                     if best.is_none_or(|(s, _)| score < s) {
                         best = Some((score, i));
@@ -443,6 +455,43 @@ fn merge_collinear(trees: &[RowTree], mut groups: Vec<Vec<usize>>, p: &RowParams
         }
     }
     groups
+}
+
+/// Step 2 also: trees left over past a long gap (too few for a row of
+/// their own) join the row whose end they continue.
+fn attach_stragglers(trees: &[RowTree], groups: &mut [Vec<usize>], p: &RowParams) {
+    let mut taken = vec![false; trees.len()];
+    for g in groups.iter() {
+        for &i in g {
+            taken[i] = true;
+        }
+    }
+    let mut changed = true;
+    while changed {
+        changed = false;
+        for g in groups.iter_mut() {
+            for _end in 0..2 {
+                let dir = end_direction(trees, g);
+                let Some(&last) = g.last() else { continue };
+                let e = trees[last].xy;
+                let best = (0..trees.len())
+                    .filter(|&i| !taken[i])
+                    .filter_map(|i| {
+                        let d = sub(trees[i].xy, e);
+                        let along = dot(d, dir);
+                        let lateral = (d[0] * dir[1] - d[1] * dir[0]).abs();
+                        (along > 0.05 && along <= 3.0 * p.max_gap_m && lateral <= p.line_tolerance_m + 0.05 * along).then_some((along, i))
+                    })
+                    .min_by(|a, b| a.0.total_cmp(&b.0));
+                if let Some((_, i)) = best {
+                    taken[i] = true;
+                    g.push(i);
+                    changed = true;
+                }
+                g.reverse();
+            }
+        }
+    }
 }
 
 /// Steps 3 to 5: orient, order, fit polylines, lay out corridors.

@@ -172,10 +172,10 @@ impl Occupancy {
         cells: Vec<CellState>,
         slope_deg: Vec<f32>,
     ) -> Result<Self, SemanticError> {
-        if !(resolution.is_finite() && resolution > 0.0) || !origin.iter().all(|v| v.is_finite()) {
+        if !(resolution.is_finite() && resolution > 0.0 && origin.iter().all(|v| v.is_finite())) {
             return Err(SemanticError::InvalidParameter { name: "resolution", value: f64::from(resolution), expected: "a positive number of metres and a finite origin" });
         }
-        let n = width.checked_mul(height).unwrap_or(usize::MAX);
+        let n = width.saturating_mul(height);
         let slope_deg = if slope_deg.is_empty() { vec![f32::NAN; cells.len()] } else { slope_deg };
         if cells.len() != n || slope_deg.len() != n || n == 0 {
             return Err(SemanticError::CellCount { len: cells.len(), width, height });
@@ -225,7 +225,7 @@ impl Occupancy {
     #[must_use]
     pub fn index(&self, x: f32, y: f32) -> Option<usize> {
         let (gx, gy) = ((x - self.origin[0]) / self.resolution, (y - self.origin[1]) / self.resolution);
-        #[expect(clippy::cast_possible_truncation, clippy::cast_sign_loss, clippy::cast_precision_loss, reason = "checked non-negative and in range")]
+        #[expect(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "checked non-negative and in range")]
         (gx >= 0.0 && gy >= 0.0 && (gx as usize) < self.width && (gy as usize) < self.height).then(|| gy as usize * self.width + gx as usize)
     }
 
@@ -382,7 +382,7 @@ impl<'a> BoxIndex<'a> {
     fn cell(&self, x: f32, y: f32) -> Option<(usize, usize)> {
         let (cx, cy) = ((x - self.lo[0]) / BOX_CELL_M, (y - self.lo[1]) / BOX_CELL_M);
         #[expect(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "checked non-negative and in range")]
-        (cx >= 0.0 && cy >= 0.0 && (cx as usize) < self.dims[0] && (cy as usize) < self.dims[1]).then(|| (cx as usize, cy as usize))
+        (cx >= 0.0 && cy >= 0.0 && (cx as usize) < self.dims[0] && (cy as usize) < self.dims[1]).then_some((cx as usize, cy as usize))
     }
 
     fn contains(&self, p: [f32; 3]) -> bool {

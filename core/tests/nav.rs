@@ -118,7 +118,7 @@ fn rows_survive_missing_trees_jitter_any_heading_and_curves() {
                     b.sort_unstable();
                     &b == t
                 });
-                assert!(same, "{label}: row {} = {a:?} matches no truth row", r.id);
+                assert!(same, "{label}: row {} = {a:?} matches no truth row; truth {truth:?}", r.id);
             }
         }
     }
@@ -193,16 +193,13 @@ fn graph_invariants_hold_for_both_profiles() {
                 assert!(e.from < n && e.to < n);
                 assert!(e.length_m >= 0.0 && e.cost_s > 0.0 || e.length_m == 0.0, "{label}: edge {e:?}");
                 let (a, b) = (g.nodes[e.from as usize], g.nodes[e.to as usize]);
-                match e.class {
-                    EdgeClass::Aisle => {
-                        assert_eq!(a.corridor_id, b.corridor_id, "{label}: aisle edge leaves its corridor");
-                        let d = [b.pose.x - a.pose.x, b.pose.y - a.pose.y];
-                        let l = d[0].hypot(d[1]);
-                        if l > 0.3 {
-                            assert!((d[0] * a.pose.heading.cos() + d[1] * a.pose.heading.sin()) / l > 0.8, "{label}: aisle edge against its heading");
-                        }
+                if e.class == EdgeClass::Aisle {
+                    assert_eq!(a.corridor_id, b.corridor_id, "{label}: aisle edge leaves its corridor");
+                    let d = [b.pose.x - a.pose.x, b.pose.y - a.pose.y];
+                    let l = d[0].hypot(d[1]);
+                    if l > 0.3 {
+                        assert!((d[0] * a.pose.heading.cos() + d[1] * a.pose.heading.sin()) / l > 0.8, "{label}: aisle edge against its heading");
                     }
-                    _ => {}
                 }
                 for p in &e.geometry {
                     if let Piece::Pivot { .. } = p {
@@ -335,7 +332,8 @@ fn bad_route_queries_get_typed_reasons() {
     let a = access(&g, t, Side::Right);
     let start = a;
     let tree = s.trees[t as usize].trunk;
-    let cases: Vec<(Goal, fn(&RouteError) -> bool)> = vec![
+    type Check = fn(&RouteError) -> bool;
+    let cases: Vec<(Goal, Check)> = vec![
         (Goal::Pose(Pose::new(tree[0], tree[1], 0.0)), |e| matches!(e, RouteError::InsideRow { end: End::Goal, .. })),
         (Goal::Pose(Pose::new(f32::NAN, 1.0, 0.0)), |e| matches!(e, RouteError::NonFinitePose { end: End::Goal, .. })),
         (Goal::Pose(Pose::new(a.x, a.y, f32::INFINITY)), |e| matches!(e, RouteError::NonFinitePose { .. })),
@@ -362,7 +360,7 @@ fn bad_route_queries_get_typed_reasons() {
 
 #[test]
 fn whole_pipeline_on_a_small_scanned_orchard() {
-    let p = SceneParams { size_m: [40.0, 40.0], headland_m: 6.0, ..SceneParams::new(Family::Structured, 3) };
+    let p = SceneParams { size_m: [60.0, 60.0], headland_m: 6.0, ..SceneParams::new(Family::Structured, 3) };
     let sc = generate_scene(&p).expect("scene");
     let map = scan(&sc, &LidarParams { scan_spacing_m: 3.0, azimuth_step_deg: 0.6, ..LidarParams::default() }).expect("scan");
     let stages = std::sync::Mutex::new(Vec::new());

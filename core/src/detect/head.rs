@@ -236,10 +236,10 @@ mod tests {
         let boxes = vec![
             BevBox { min: [1.0, 1.2], max: [2.6, 2.9] },  // 1.7 m: stride 4
             BevBox { min: [4.0, 5.0], max: [8.0, 8.5] },  // 4 m: stride 8
-            BevBox { min: [0.5, 4.0], max: [5.5, 9.5] },  // 5.5 m: stride 16
+            BevBox { min: [0.5, 4.0], max: [5.5, 9.0] },  // 5 m: strides 8 and 16
         ];
-        let t = targets(&[boxes.clone()], 128, 10.0);
-        assert_eq!(t.iter().map(|h| h.positives).collect::<Vec<_>>(), vec![1, 1, 2]);
+        let t = targets(std::slice::from_ref(&boxes), 128, 10.0);
+        assert_eq!(t.iter().map(|h| h.positives).collect::<Vec<_>>(), vec![1, 2, 1]);
         let outs: Vec<Vec<f32>> = t
             .iter()
             .map(|h| {

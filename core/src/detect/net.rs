@@ -70,7 +70,7 @@ impl OdnConfig {
     /// # Errors
     /// A sentence naming the bad field.
     pub fn validate(&self) -> Result<(), String> {
-        if self.cells == 0 || self.cells % 16 != 0 || self.cells > 1024 {
+        if self.cells == 0 || !self.cells.is_multiple_of(16) || self.cells > 1024 {
             return Err(format!("cells is {}, expected a multiple of 16 up to 1024", self.cells));
         }
         let all = [self.stem, self.widths[0], self.widths[1], self.widths[2], self.neck];

@@ -183,6 +183,27 @@ impl OdnDetector {
         Ok(Self { model: model.valid(), header, device: Device::flex() })
     }
 
+    /// The same network with other decoding settings (`None` keeps the
+    /// weights' own): the lowest centre score kept and the suppression IoU.
+    #[must_use]
+    pub fn with_decoding(mut self, threshold: Option<f32>, nms_iou: Option<f32>) -> Self {
+        if let Some(t) = threshold.filter(|t| (0.0..1.0).contains(t)) {
+            self.header.threshold = t;
+        }
+        if let Some(n) = nms_iou.filter(|n| (0.0..=1.0).contains(n)) {
+            self.header.nms_iou = n;
+        }
+        self
+    }
+
+    /// The weights file for this detector (its tensors and current header).
+    ///
+    /// # Errors
+    /// When burn cannot collect the tensors.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, DetectError> {
+        encode_weights(&self.model, &self.header)
+    }
+
     /// The header read from the weights.
     #[must_use]
     pub fn header(&self) -> &WeightsHeader {

@@ -89,7 +89,7 @@ impl Default for TrainParams {
             max_minutes: 55.0,
             seed: 7,
             threshold: 0.3,
-            nms_iou: 0.3,
+            nms_iou: 0.45,
         }
     }
 }

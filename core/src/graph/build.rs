@@ -96,8 +96,8 @@ impl<'a> Builder<'a> {
     /// Lanes, access points and aisle edges of one corridor.
     fn corridor(&mut self, c: &Corridor, pos: &HashMap<u32, [f32; 2]>) {
         let two_way = c.width_m >= self.vehicle.two_way_width_m() || c.left_row.is_none() || c.right_row.is_none();
-        let forward = c.id % 2 == 0 || two_way;
-        let backward = c.id % 2 == 1 || two_way;
+        let forward = c.id.is_multiple_of(2) || two_way;
+        let backward = !c.id.is_multiple_of(2) || two_way;
         let line = &c.centreline;
         // Access points: (arc position, point, tree, row, side).
         let mut access: Vec<(f32, [f32; 2], u32, u32, Side)> = Vec::new();
@@ -151,8 +151,16 @@ impl<'a> Builder<'a> {
 
     /// Whether the vehicle's centre may be at `p`: clear of every row
     /// footprint by `margin` and, with a grid, on a free cell.
+    ///
+    /// Beside a row (its foot of the perpendicular inside the row) the
+    /// margin is not asked for: lateral room there is the aisle's, which the
+    /// lanes keep to; beyond a row's end it grows with the distance past
+    /// the end up to the full margin.
     fn clear(&self, p: [f32; 2], margin: f32) -> bool {
-        let rows_clear = self.g.rows.iter().all(|r| polyline_dist(p, &r.polyline) >= r.half_width_m + margin);
+        let rows_clear = self.g.rows.iter().all(|r| {
+            let (d, beyond) = row_clearance(p, &r.polyline);
+            d >= r.half_width_m + margin.min(beyond)
+        });
         rows_clear && self.grid.is_none_or(|g| g.state_at(p[0], p[1]) == CellState::Free)
     }
 
@@ -177,7 +185,13 @@ impl<'a> Builder<'a> {
                 while d + r <= end.headland_depth_m.max(0.0) + 1e-3 {
                     let p = [end.point[0] + co * d, end.point[1] + s * d];
                     let disc_ok = self.grid.is_none_or(|g| g.disc_is_free(p[0], p[1], r));
-                    if disc_ok && self.g.rows.iter().all(|row| polyline_dist(p, &row.polyline) >= row.half_width_m + r) {
+                    // Past both bounding rows' ends by the crown and the pivot circle, so the
+                    // headland segments between neighbouring turn-around points clear them too.
+                    let past_ends = [c.right_row, c.left_row].into_iter().flatten().all(|id| {
+                        let row = &self.g.rows[id as usize];
+                        row_clearance(p, &row.polyline).1 >= row.half_width_m + r
+                    });
+                    if disc_ok && past_ends && self.g.rows.iter().all(|row| polyline_dist(p, &row.polyline) >= row.half_width_m + r) {
                         tps[k][e] = Some(p);
                         break;
                     }
@@ -210,6 +224,7 @@ impl<'a> Builder<'a> {
             }
         }
         // Along the headland between neighbouring turn-around points, both ways.
+        #[expect(clippy::needless_range_loop, reason = "e indexes both ends of two corridors")]
         for e in 0..2 {
             for k in 0..n_corr.saturating_sub(1) {
                 let (Some(a), Some(b)) = (tps[k][e], tps[k + 1][e]) else { continue };
@@ -241,18 +256,52 @@ impl<'a> Builder<'a> {
         }
     }
 
-    /// Ackermann: Dubins headland turns where they fit.
+    /// How far past a corridor end the vehicle must drive straight before
+    /// turning, so its sides clear both bounding rows' ends.
+    fn run_out(&self, c: &Corridor, e: usize) -> f32 {
+        let end = &c.ends[e];
+        let (s, co) = end.outward.sin_cos();
+        let margin = self.vehicle.half_width_m();
+        let mut d = 0.0;
+        while d < end.headland_depth_m {
+            let p = [end.point[0] + co * d, end.point[1] + s * d];
+            let past = [c.right_row, c.left_row].into_iter().flatten().all(|id| {
+                let row = &self.g.rows[id as usize];
+                row_clearance(p, &row.polyline).1 >= row.half_width_m + margin
+            });
+            if past {
+                return d;
+            }
+            d += TP_STEP_M;
+        }
+        d
+    }
+
+    /// Ackermann: Dubins headland turns where they fit, after a straight
+    /// run out of the corridor and before a straight run into the next.
     fn dubins_headlands(&mut self) {
         let r = self.vehicle.min_turning_radius_m;
         let margin = self.vehicle.half_width_m();
         let ends = self.lane_ends.clone();
+        let outs: Vec<[f32; 2]> = self.rows.corridors.iter().map(|c| [self.run_out(c, 0), self.run_out(c, 1)]).collect();
         for x in ends.iter().filter(|l| l.exit) {
             for y in ends.iter().filter(|l| !l.exit && l.end == x.end) {
                 if x.corridor.abs_diff(y.corridor) > self.reach as usize {
                     continue;
                 }
                 let (a, b) = (self.g.nodes[x.node as usize].pose, self.g.nodes[y.node as usize].pose);
-                let Some((pieces, _)) = dubins::shortest(a, b, r) else { continue };
+                let (da, db) = (outs[x.corridor][x.end], outs[y.corridor][y.end]);
+                let a2 = Pose::new(a.x + da * a.heading.cos(), a.y + da * a.heading.sin(), a.heading);
+                let b2 = Pose::new(b.x - db * b.heading.cos(), b.y - db * b.heading.sin(), b.heading);
+                let Some((turn, _)) = dubins::shortest(a2, b2, r) else { continue };
+                let mut pieces = Vec::with_capacity(turn.len() + 2);
+                if da > 0.0 {
+                    pieces.push(Piece::Line { from: [a.x, a.y], to: [a2.x, a2.y] });
+                }
+                pieces.extend(turn);
+                if db > 0.0 {
+                    pieces.push(Piece::Line { from: [b2.x, b2.y], to: [b.x, b.y] });
+                }
                 if self.pieces_clear(&pieces, margin) {
                     let (lo, hi) = (x.corridor.min(y.corridor), x.corridor.max(y.corridor));
                     let row = (lo < hi).then(|| self.rows.corridors[lo].left_row).flatten();
@@ -272,6 +321,25 @@ impl<'a> Builder<'a> {
         }
         self.g
     }
+}
+
+/// Distance from `p` to `line`, and how far `p` lies beyond the nearer end
+/// along the line's end direction (0 beside the line).
+pub(crate) fn row_clearance(p: [f32; 2], line: &[[f32; 2]]) -> (f32, f32) {
+    let (s, foot) = project(line, p);
+    let d = (p[0] - foot[0]).hypot(p[1] - foot[1]);
+    let n = line.len();
+    if n < 2 {
+        return (d, d);
+    }
+    let total: f32 = line.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    let overshoot = |end: [f32; 2], inner: [f32; 2]| {
+        let (dx, dy) = (end[0] - inner[0], end[1] - inner[1]);
+        let l = dx.hypot(dy).max(1e-6);
+        (((p[0] - end[0]) * dx + (p[1] - end[1]) * dy) / l).max(0.0)
+    };
+    let beyond = if s <= 1e-3 { overshoot(line[0], line[1]) } else if s >= total - 1e-3 { overshoot(line[n - 1], line[n - 2]) } else { 0.0 };
+    (d, beyond)
 }
 
 fn heading_of(from: [f32; 2], to: [f32; 2], fallback: f32) -> f32 {

@@ -49,6 +49,19 @@ pub(crate) struct EvalDetectArgs {
     /// Folder for the pictures of `--real`.
     #[arg(long, default_value = "docs/img")]
     out: PathBuf,
+    /// Families to evaluate (comma separated); default all five.
+    #[arg(long, value_delimiter = ',')]
+    families: Option<Vec<Family>>,
+    /// Override the weights' lowest centre score.
+    #[arg(long)]
+    threshold: Option<f32>,
+    /// Override the weights' suppression IoU.
+    #[arg(long)]
+    nms_iou: Option<f32>,
+    /// Write the weights with the decoding overrides above into this file
+    /// (tensors unchanged) before evaluating.
+    #[arg(long)]
+    write_weights: Option<PathBuf>,
 }
 
 /// Arguments of `orchard eval ground`.
@@ -141,13 +154,20 @@ fn eval_detect(args: &EvalDetectArgs) -> anyhow::Result<()> {
     let odn = match &args.weights {
         Some(p) => OdnDetector::load(p)?,
         None => OdnDetector::shipped().context("the shipped detector weights")?,
-    };
+    }
+    .with_decoding(args.threshold, args.nms_iou);
+    if let Some(path) = &args.write_weights {
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, odn.to_bytes()?).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+        println!("wrote {} (threshold {}, suppression IoU {})", path.display(), odn.header().threshold, odn.header().nms_iou);
+    }
     let bev = odn.header().bev;
     println!("detector 3d-odn {} (local map {} m, {} cells, stride {} m); baseline chm-maxima", odn.header().config.name(), bev.tile_size_m, bev.cells, bev.stride_m);
     println!("{:<28} {:>6} {:>6} | {:>6} {:>6} {:>6} {:>6} {:>6} {}", "family / detector", "trees", "found", "mIoU", "AP50", "P50", "R50", "F1", "ms per local map (features, total)");
     // (family, keep, density, scored) for the density report.
     let mut by_density: Vec<(Family, f32, Scored)> = Vec::new();
-    for family in Family::ALL {
+    for family in args.families.clone().unwrap_or_else(|| Family::ALL.to_vec()) {
         let (mut odn_full, mut chm_full) = (Vec::new(), Vec::new());
         let (mut feat_s, mut total_s, mut tiles_n) = (0.0, 0.0, 0usize);
         for &seed in &args.seeds {

@@ -3,6 +3,7 @@
 mod eval;
 mod ground;
 mod info;
+mod process;
 mod keys;
 mod serve;
 mod synth;
@@ -29,6 +30,8 @@ enum Command {
     Eval(eval::EvalCommand),
     /// Simulate a LiDAR survey of an orchard and write the map with its ground truth.
     Synth(synth::SynthArgs),
+    /// Run the whole pipeline on one map: ground, trees, semantics, rows, navigation graph.
+    Process(process::ProcessArgs),
     /// Train the 3D-ODN tree detector on simulator scenes and write its weights.
     Train(train::TrainArgs),
     /// Run the map service: uploads, processing jobs, maps and routes over HTTP.
@@ -45,6 +48,7 @@ pub(crate) fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Ground(args) => ground::run(&args),
         Command::Eval(cmd) => eval::run(&cmd),
         Command::Synth(args) => synth::run(&args),
+        Command::Process(args) => process::run(&args),
         Command::Serve(args) => serve::run(args),
         Command::Keys(cmd) => keys::run(cmd),
         Command::Train(args) => train::run(&args),

@@ -77,8 +77,11 @@ pub async fn create_key(db: &SqlitePool, role: Role, label: &str) -> anyhow::Res
 /// created with `orchard keys create` while the server runs take effect.
 #[derive(Debug)]
 pub struct KeyStore {
-    keys: RwLock<(Instant, HashMap<String, (String, Role)>)>,
+    keys: RwLock<(Instant, KeyMap)>,
 }
+
+/// Key hash → (key id, role).
+type KeyMap = HashMap<String, (String, Role)>;
 
 const KEY_REFRESH: Duration = Duration::from_secs(5);
 
@@ -92,7 +95,7 @@ impl KeyStore {
         Ok(Self { keys: RwLock::new((Instant::now(), keys)) })
     }
 
-    async fn read(db: &SqlitePool) -> Result<HashMap<String, (String, Role)>, sqlx::Error> {
+    async fn read(db: &SqlitePool) -> Result<KeyMap, sqlx::Error> {
         Ok(super::db::keys::all(db)
             .await?
             .into_iter()
@@ -128,7 +131,15 @@ pub struct Caller {
 /// `X-Api-Key: KEY`) into a [`Caller`], applies the loopback rule when no
 /// key exists, then the rate limit.
 pub async fn authenticate(State(state): State<AppState>, mut request: Request, next: Next) -> Response {
-    match resolve(&state, &request).await {
+    let peer = request.extensions().get::<ConnectInfo<SocketAddr>>().map(|c| c.0);
+    let presented = request
+        .headers()
+        .get(axum::http::header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .or_else(|| request.headers().get("x-api-key").and_then(|v| v.to_str().ok()))
+        .map(|k| k.trim().to_owned());
+    match resolve(&state, peer, presented.as_deref()).await {
         Ok(caller) => {
             if let Err(err) = state.limiter.check(&caller.client) {
                 return err.into_response();
@@ -140,16 +151,8 @@ pub async fn authenticate(State(state): State<AppState>, mut request: Request, n
     }
 }
 
-async fn resolve(state: &AppState, request: &Request) -> Result<Caller, AppError> {
+async fn resolve(state: &AppState, peer: Option<SocketAddr>, presented: Option<&str>) -> Result<Caller, AppError> {
     state.keys.refresh_if_stale(&state.db).await?;
-    let peer = request.extensions().get::<ConnectInfo<SocketAddr>>().map(|c| c.0);
-    let presented = request
-        .headers()
-        .get(axum::http::header::AUTHORIZATION)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "))
-        .or_else(|| request.headers().get("x-api-key").and_then(|v| v.to_str().ok()))
-        .map(str::trim);
     let keys = state.keys.keys.read().await;
     if let Some(key) = presented {
         return match keys.1.get(&hash_key(key)) {

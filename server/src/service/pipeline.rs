@@ -189,7 +189,6 @@ pub fn run(input: &RunInput, progress: &Progress<'_>) -> Result<RunOutput, RunEr
     let t = Instant::now();
     out.write_dir(&cloud, &input.out_dir).map_err(|e| failed(&e))?;
     let output = records(&out, &cloud, input, timings_json(&timings))?;
-    let mut timings = timings;
     timings.push(("write".to_owned(), t.elapsed().as_secs_f64()));
     Ok(RunOutput { timings_json: timings_json(&timings), ..output })
 }
@@ -304,10 +303,10 @@ impl GraphForms {
         let taken = self.buffers.lock().ok().and_then(|mut pool| pool.pop());
         let mut buf = taken.unwrap_or_else(|| self.router.buffers());
         let result = f(&self.router, &mut buf);
-        if let Ok(mut pool) = self.buffers.lock() {
-            if pool.len() < 64 {
-                pool.push(buf);
-            }
+        if let Ok(mut pool) = self.buffers.lock()
+            && pool.len() < 64
+        {
+            pool.push(buf);
         }
         result
     }

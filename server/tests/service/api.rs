@@ -57,7 +57,10 @@ async fn an_uploaded_map_is_processed_and_its_results_and_routes_are_served() {
     assert_eq!(r.status().as_u16(), 200);
     let etag = r.headers().get("etag").expect("etag").to_str().expect("text").to_owned();
     assert!(etag.starts_with('"'));
-    let geo: Value = r.json().await.expect("geojson body");
+    assert_eq!(r.headers().get("content-encoding").and_then(|v| v.to_str().ok()), Some("gzip"));
+    let plain = app.client.get(&url).send().await.expect("geojson, uncompressed");
+    assert_eq!(plain.headers().get("etag").and_then(|v| v.to_str().ok()), Some(etag.as_str()));
+    let geo: Value = plain.json().await.expect("geojson body");
     assert_eq!(geo["type"], "FeatureCollection");
     let r = app.client.get(&url).header("if-none-match", &etag).send().await.expect("conditional");
     assert_eq!(r.status().as_u16(), 304);

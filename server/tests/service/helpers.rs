@@ -10,20 +10,20 @@ use orchard_server::service::{Application, Config};
 use serde_json::Value;
 
 /// A running test server.
-pub struct TestApp {
-    pub base: String,
-    pub client: reqwest::Client,
-    pub dir: tempfile::TempDir,
+pub(crate) struct TestApp {
+    pub(crate) base: String,
+    pub(crate) client: reqwest::Client,
+    pub(crate) dir: tempfile::TempDir,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
     handle: Option<tokio::task::JoinHandle<anyhow::Result<()>>>,
 }
 
 impl TestApp {
-    pub fn url(&self, path: &str) -> String {
+    pub(crate) fn url(&self, path: &str) -> String {
         format!("{}{path}", self.base)
     }
 
-    pub async fn upload(&self, bytes: Vec<u8>) -> reqwest::Response {
+    pub(crate) async fn upload(&self, bytes: Vec<u8>) -> reqwest::Response {
         self.client
             .post(self.url("/v1/maps?name=test.pcd"))
             .header("content-type", "application/octet-stream")
@@ -33,14 +33,14 @@ impl TestApp {
             .expect("upload request")
     }
 
-    pub async fn get_json(&self, path: &str) -> (u16, Value) {
+    pub(crate) async fn get_json(&self, path: &str) -> (u16, Value) {
         let r = self.client.get(self.url(path)).send().await.expect("request");
         let status = r.status().as_u16();
         (status, r.json().await.unwrap_or(Value::Null))
     }
 
     /// Polls a job until it ends; panics after `limit`.
-    pub async fn wait_job(&self, id: &str, limit: Duration) -> Value {
+    pub(crate) async fn wait_job(&self, id: &str, limit: Duration) -> Value {
         let t = Instant::now();
         loop {
             let (status, job) = self.get_json(&format!("/v1/jobs/{id}")).await;
@@ -53,7 +53,7 @@ impl TestApp {
         }
     }
 
-    pub async fn stop(mut self) {
+    pub(crate) async fn stop(mut self) {
         if let Some(stop) = self.stop.take() {
             let _ = stop.send(());
         }
@@ -64,7 +64,7 @@ impl TestApp {
 }
 
 /// Starts the application on a free loopback port; `adjust` may change the settings.
-pub async fn spawn_app(adjust: impl FnOnce(&mut Config)) -> TestApp {
+pub(crate) async fn spawn_app(adjust: impl FnOnce(&mut Config)) -> TestApp {
     let dir = tempfile::tempdir().expect("temp dir");
     let mut config = Config::for_tests(dir.path().to_path_buf());
     adjust(&mut config);
@@ -78,13 +78,13 @@ pub async fn spawn_app(adjust: impl FnOnce(&mut Config)) -> TestApp {
 }
 
 /// A small simulated orchard (structured rows), as binary PCD bytes; made once.
-pub fn small_map() -> &'static [u8] {
+pub(crate) fn small_map() -> &'static [u8] {
     static MAP: OnceLock<Vec<u8>> = OnceLock::new();
     MAP.get_or_init(|| simulated_map(40.0, 7))
 }
 
 /// A simulated orchard of `size` metres, binary PCD.
-pub fn simulated_map(size: f32, seed: u64) -> Vec<u8> {
+pub(crate) fn simulated_map(size: f32, seed: u64) -> Vec<u8> {
     let scene = generate_scene(&SceneParams { size_m: [size, size], headland_m: 6.0, ..SceneParams::new(Family::Structured, seed) })
         .expect("scene");
     let map = scan(&scene, &LidarParams { scan_spacing_m: 6.0, azimuth_step_deg: 1.0, ..LidarParams::default() }).expect("scan");
@@ -94,7 +94,7 @@ pub fn simulated_map(size: f32, seed: u64) -> Vec<u8> {
 }
 
 /// Asserts a problem+json error with `status`.
-pub async fn assert_problem(response: reqwest::Response, status: u16) -> Value {
+pub(crate) async fn assert_problem(response: reqwest::Response, status: u16) -> Value {
     assert_eq!(response.status().as_u16(), status, "{:?}", response.headers());
     let ct = response.headers().get("content-type").and_then(|v| v.to_str().ok()).unwrap_or("").to_owned();
     assert_eq!(ct, "application/problem+json");

@@ -84,15 +84,17 @@ async fn upload(
     if name.len() > 255 {
         return Err(AppError::BadRequest("the name is longer than 255 bytes".to_owned()));
     }
-    if let Some(key) = &idempotency_key {
-        if let Some((sha, map_id, job_id)) = db::maps::idempotency_lookup(&state.db, key).await? {
-            if sha != temp.sha256 {
-                return Err(AppError::Unprocessable(
-                    "this Idempotency-Key was already used for different content; use a new key for a new file".into(),
-                ));
-            }
-            return accepted(&state, StatusCode::OK, &map_id, &job_id).await;
+    let earlier = match &idempotency_key {
+        Some(key) => db::maps::idempotency_lookup(&state.db, key).await?,
+        None => None,
+    };
+    if let Some((sha, map_id, job_id)) = earlier {
+        if sha != temp.sha256 {
+            return Err(AppError::Unprocessable(
+                "this Idempotency-Key was already used for different content; use a new key for a new file".into(),
+            ));
         }
+        return accepted(&state, StatusCode::OK, &map_id, &job_id).await;
     }
     let kind = validate(&state, &temp, &name).await?;
     let (status, map_id, job_id) = store(&state, temp, &name, &metadata, kind).await?;

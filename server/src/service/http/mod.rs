@@ -95,7 +95,7 @@ pub fn app(state: AppState) -> Router {
                 tracing::debug_span!("request", method = %request.method(), route)
             }),
         )
-        .layer(tower_http::timeout::TimeoutLayer::new(Duration::from_secs(3600)))
+        .layer(tower_http::timeout::TimeoutLayer::with_status_code(axum::http::StatusCode::REQUEST_TIMEOUT, Duration::from_secs(3600)))
         .with_state(state)
 }
 

@@ -17,7 +17,7 @@ use crate::service::error::{AppError, AppJson, AppPath, AppResult};
 use crate::service::graphs::GraphEntry;
 
 /// Most queries in one batch.
-pub const MAX_BATCH: usize = 1000;
+pub(super) const MAX_BATCH: usize = 1000;
 
 pub(super) fn routes(api: Api) -> Api {
     api.route("/v1/maps/{id}/routes", post(single)).route("/v1/maps/{id}/routes/batch", post(batch))
@@ -70,13 +70,11 @@ struct BatchBody {
 
 fn query(entry: &GraphEntry, body: &RouteBody) -> Result<RouteQuery, AppError> {
     let g = entry.router.graph();
-    if let Some(kind) = body.vehicle {
-        if kind != g.vehicle.kind {
-            return Err(AppError::Unprocessable(format!(
-                "this map's graph is built for a {:?} vehicle, not {kind:?}; re-process with params.graph.vehicle",
-                g.vehicle.kind
-            )));
-        }
+    if let Some(kind) = body.vehicle.filter(|k| *k != g.vehicle.kind) {
+        return Err(AppError::Unprocessable(format!(
+            "this map's graph is built for a {:?} vehicle, not {kind:?}; re-process with params.graph.vehicle",
+            g.vehicle.kind
+        )));
     }
     let local = |p: MapPose| g.to_local(p.x, p.y, p.heading);
     let goal = match (body.goal.pose, body.goal.tree) {

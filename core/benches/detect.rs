@@ -22,6 +22,7 @@ use orchard_core::detect::odn::{WeightsHeader, WEIGHTS_FORMAT};
 use orchard_core::detect::{OdnConfig, OdnDetector, TreeDetector};
 use orchard_core::ground::{classify_ground, CsfParams};
 use orchard_core::synth::{generate_scene, scan, Family, LidarParams, SceneParams};
+use orchard_core::PointCloud;
 
 fn detector(size_m: f32, cells: usize) -> OdnDetector {
     let config = OdnConfig { cells, ..OdnConfig::default() };
@@ -48,10 +49,20 @@ fn table1(c: &mut Criterion) {
                 .max_by_key(|t| cloud.points().filter(|p| t.contains(p[0], p[1])).count())
                 .copied()
                 .expect("a tile");
-            group.bench_function(format!("{size}m_{cells}/features"), |b| {
-                b.iter(|| black_box(encode_tile(black_box(&cloud), Some(&terrain), &dense, &params).expect("encodes")));
+            // Only the tile's own points, as `encode_map` hands each tile
+            // after binning (the binning is O(points) once per map).
+            let keep: Vec<usize> = (0..cloud.len()).filter(|&i| dense.contains(cloud.x()[i], cloud.y()[i])).collect();
+            let local = PointCloud::from_columns(
+                keep.iter().map(|&i| cloud.x()[i]).collect(),
+                keep.iter().map(|&i| cloud.y()[i]).collect(),
+                keep.iter().map(|&i| cloud.z()[i]).collect(),
+                None,
+            )
+            .expect("crop");
+            group.bench_function(format!("{size}m_{cells}/features/{}_points", local.len()), |b| {
+                b.iter(|| black_box(encode_tile(black_box(&local), Some(&terrain), &dense, &params).expect("encodes")));
             });
-            let grid = encode_tile(&cloud, Some(&terrain), &dense, &params).expect("encodes");
+            let grid = encode_tile(&local, Some(&terrain), &dense, &params).expect("encodes");
             group.bench_function(format!("{size}m_{cells}/predict"), |b| {
                 b.iter(|| one.install(|| black_box(det.predict(&[black_box(grid.data())]))));
             });

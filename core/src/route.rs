@@ -618,9 +618,11 @@ mod tests {
     fn nan_goal_and_goal_in_row_are_refused() {
         let r = block(VehicleProfile::differential_drive());
         let mut buf = r.buffers();
-        let start = Pose::new(1.0, 2.5, 0.0);
+        // Corridor 1 (between rows 0 and 1) runs backward: the start faces -x.
+        let start = Pose::new(1.0, 2.5, std::f32::consts::PI);
         let nan = RouteQuery { start, goal: Goal::Pose(Pose::new(f32::NAN, 0.0, 0.0)) };
-        assert!(matches!(r.route(&nan, &mut buf), Err(RouteError::NonFinitePose { end: End::Goal, .. })));
+        let got = r.route(&nan, &mut buf);
+        assert!(matches!(got, Err(RouteError::NonFinitePose { end: End::Goal, .. })), "{got:?}");
         let in_row = RouteQuery { start, goal: Goal::Pose(Pose::new(9.0, 5.0, 0.0)) };
         assert!(matches!(r.route(&in_row, &mut buf), Err(RouteError::InsideRow { end: End::Goal, row_id: 1, .. })));
         let off = RouteQuery { start, goal: Goal::Pose(Pose::new(500.0, 5.0, 0.0)) };

@@ -21,13 +21,16 @@
 //!    that widens with distance), so curved rows are followed. Remove the
 //!    row's trees from the accumulator (subtract their votes) and repeat
 //!    until no line has `min_trees_per_row` votes.
-//! 2. Rows meeting end to end along the same line are merged (a long gap).
+//! 2. Rows meeting end to end along the same line are merged (a long gap);
+//!    a short row lying on another row between its ends (trees the
+//!    tracking stepped over) joins that row.
 //! 3. The block's direction is the axial mean of the rows' directions; rows
 //!    are oriented along it and ordered by their offset across it. The
 //!    spacing is the median distance between neighbouring rows.
 //! 4. Row polylines are moving averages of three trees, with the first and
 //!    last tree as ends. Corridors run midway between neighbouring rows
-//!    (half a spacing outside the outer rows), extended past the row ends.
+//!    (half a spacing outside the outer rows; past the end of the shorter
+//!    row, midway to its line extended), extended past the row ends.
 //! 5. At each corridor end, the headland depth is the free run on the
 //!    traversability grid beyond the corridor end, outward.
 //!
@@ -219,6 +222,7 @@ pub fn find_rows(trees: &[RowTree], grid: Option<&Occupancy>, params: &RowParams
     let groups = hough_rows(trees, params);
     let mut groups = merge_collinear(trees, groups, params);
     attach_stragglers(trees, &mut groups, params);
+    absorb_fragments(trees, &mut groups, params);
     if groups.is_empty() {
         return Err(RowError::NoRows { trees: trees.len() });
     }
@@ -494,6 +498,36 @@ fn attach_stragglers(trees: &[RowTree], groups: &mut [Vec<usize>], p: &RowParams
     }
 }
 
+/// Step 2 also: a short group lying on another row, between that row's
+/// ends (trees the row's tracking stepped over), joins that row.
+fn absorb_fragments(trees: &[RowTree], groups: &mut Vec<Vec<usize>>, p: &RowParams) {
+    let tol = 1.5 * p.line_tolerance_m;
+    let mut k = 0;
+    while k < groups.len() {
+        let host = (0..groups.len()).filter(|&h| h != k && groups[h].len() > groups[k].len()).find(|&h| {
+            let line: Vec<[f32; 2]> = groups[h].iter().map(|&i| trees[i].xy).collect();
+            let total: f32 = line.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+            groups[k].iter().all(|&i| {
+                let (s, foot) = crate::graph::build_project(&line, trees[i].xy);
+                let d = (trees[i].xy[0] - foot[0]).hypot(trees[i].xy[1] - foot[1]);
+                d <= tol && s > 1e-3 && s < total - 1e-3
+            })
+        });
+        let Some(h) = host else {
+            k += 1;
+            continue;
+        };
+        let frag = groups.remove(k);
+        let h = if h > k { h - 1 } else { h };
+        let g = &mut groups[h];
+        g.extend(frag);
+        let (Some(&a), Some(&b)) = (g.first(), g.last()) else { continue };
+        let dir = sub(trees[b].xy, trees[a].xy);
+        g.sort_by(|&x, &y| dot(trees[x].xy, dir).total_cmp(&dot(trees[y].xy, dir)));
+        k = 0;
+    }
+}
+
 /// Steps 3 to 5: orient, order, fit polylines, lay out corridors.
 fn assemble(trees: &[RowTree], mut groups: Vec<Vec<usize>>, grid: Option<&Occupancy>, p: &RowParams) -> RowMap {
     // Axial mean direction (doubled angles).
@@ -579,6 +613,31 @@ pub fn polyline_dist(p: [f32; 2], line: &[[f32; 2]]) -> f32 {
     }
 }
 
+/// Distance from a point to a polyline extended at both ends along its end
+/// segments (a single point counts as a point).
+fn extended_dist(p: [f32; 2], line: &[[f32; 2]]) -> f32 {
+    let n = line.len();
+    if n < 2 {
+        return polyline_dist(p, line);
+    }
+    let mut best = f32::INFINITY;
+    for (i, w) in line.windows(2).enumerate() {
+        let (a, b) = (w[0], w[1]);
+        let ab = sub(b, a);
+        let l2 = dot(ab, ab);
+        let mut t = if l2 > 0.0 { dot(sub(p, a), ab) / l2 } else { 0.0 };
+        if i > 0 {
+            t = t.max(0.0);
+        }
+        if i + 2 < n {
+            t = t.min(1.0);
+        }
+        let q = [a[0] + t * ab[0], a[1] + t * ab[1]];
+        best = best.min((p[0] - q[0]).hypot(p[1] - q[1]));
+    }
+    best
+}
+
 /// Median over `a`'s vertices of the distance to `b`, where they overlap.
 fn row_distance(a: &[[f32; 2]], b: &[[f32; 2]]) -> f32 {
     let mut d: Vec<f32> = a.iter().map(|&p| polyline_dist(p, b)).collect();
@@ -615,8 +674,11 @@ fn corridors(rows: &[TreeRow], gaps: &[f32], spacing: Option<f32>, dir: [f32; 2]
             for (i, &v) in row.polyline.iter().enumerate() {
                 let n = normal_at(&row.polyline, i, normal);
                 let n = [n[0] * sign, n[1] * sign];
+                // Across to the other row, or to its line extended past its
+                // ends: beyond the end of a shorter row the centre line keeps
+                // running midway instead of bending round that row's end.
                 let d = other.map_or(half, |o| {
-                    let d = polyline_dist(v, &o.polyline);
+                    let d = extended_dist(v, &o.polyline);
                     if d < 3.0 * half { 0.5 * d } else { half }
                 });
                 pts.push(offset(v, n, d));

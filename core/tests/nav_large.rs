@@ -1,6 +1,6 @@
-//! The navigation graph on a large block (issue 5): the route benchmark's
-//! 215 m structured scene, about 1900 trees in about 50 rotated rows whose
-//! ends follow the block's edges, with vehicles and bins in the headlands.
+//! The navigation graph on large blocks (issue 5): 215 m structured scenes
+//! like the route benchmark's (about 1900 trees in about 50 rotated rows
+//! whose ends follow the block's edges, vehicles and bins in the headlands).
 //!
 //! Every access point must reach every other one, for both profiles: the
 //! directed graph is strongly connected over its access points.
@@ -12,9 +12,9 @@ use orchard_core::rows::{find_rows, RowMap, RowParams, RowTree};
 use orchard_core::semantic::{CellState, Occupancy};
 use orchard_core::synth::{generate_scene, Family, Scene, SceneParams};
 
-/// The benchmark's block (`benches/route.rs`): same size, family and seed.
-fn bench_scene() -> Scene {
-    generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, 11) }).expect("scene")
+/// A 215 m structured block like the benchmark's (`benches/route.rs` uses seed 11).
+fn large_scene(seed: u64) -> Scene {
+    generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, seed) }).expect("scene")
 }
 
 fn row_trees(s: &Scene) -> Vec<RowTree> {
@@ -80,42 +80,35 @@ fn check(s: &Scene, m: &RowMap, grid: &Occupancy, vehicle: VehicleProfile, label
     );
 }
 
-#[test]
-fn every_access_point_reaches_every_other_on_the_bench_block() {
-    let s = bench_scene();
+fn check_block(seed: u64) {
+    let s = large_scene(seed);
     let grid = truth_grid(&s, 0.1);
     let m = find_rows(&row_trees(&s), Some(&grid), &RowParams::default()).expect("rows");
-    assert!(m.rows.len() >= 40 && s.trees.len() >= 1500, "{} rows, {} trees: not the large block", m.rows.len(), s.trees.len());
+    assert!(m.rows.len() >= 30 && s.trees.len() >= 1000, "seed {seed}: {} rows, {} trees: not a large block", m.rows.len(), s.trees.len());
     for vehicle in [VehicleProfile::differential_drive(), VehicleProfile::ackermann()] {
-        check(&s, &m, &grid, vehicle, "bench block");
+        check(&s, &m, &grid, vehicle, &format!("seed {seed}"));
+    }
+}
+
+/// The benchmark's block: a fragment of one row (trees its tracking
+/// stepped over) made a row of its own, rows end far apart at the block's
+/// edges, and the headland is cut at a corner.
+#[test]
+fn every_access_point_reaches_every_other_on_the_bench_block() {
+    check_block(11);
+}
+
+#[test]
+fn every_access_point_reaches_every_other_on_more_large_blocks() {
+    for seed in [14, 15] {
+        check_block(seed);
     }
 }
 
 #[test]
-fn zz_diag() {
-    let s = bench_scene();
-    let grid = truth_grid(&s, 0.1);
-    let m = find_rows(&row_trees(&s), Some(&grid), &RowParams::default()).expect("rows");
-    eprintln!("rect bounds {:?} dir {:?} rows {} corridors {}", grid.bounds(), m.direction, m.rows.len(), m.corridors.len());
-    for vehicle in [VehicleProfile::differential_drive(), VehicleProfile::ackermann()] {
-        let g = build(&m, &row_trees(&s), Some(&grid), [0.0; 3], &GraphParams { vehicle, ..GraphParams::default() }).expect("graph");
-        let (a, b, c, n) = disconnected(&g);
-        eprintln!("{:?}: {a} {b} of {n}, corridors {c:?}", vehicle.kind);
-        let mut outd = vec![0; g.nodes.len()];
-        let mut ind = vec![0; g.nodes.len()];
-        for e in &g.edges {
-            outd[e.from as usize] += 1;
-            ind[e.to as usize] += 1;
-        }
-        for nd in g.nodes.iter().filter(|n| n.kind == NodeKind::CorridorEnd) {
-            let k = nd.corridor_id.unwrap() as usize;
-            let c = &m.corridors[k];
-            if outd[nd.id as usize] == 0 || ind[nd.id as usize] == 0 {
-                let e = if (c.ends[0].point[0] - nd.pose.x).hypot(c.ends[0].point[1] - nd.pose.y) < 0.01 { 0 } else { 1 };
-                let tps = g.nodes.iter().filter(|t| t.kind == NodeKind::TurnAround && t.corridor_id == Some(k as u32) && (t.pose.x - nd.pose.x).hypot(t.pose.y - nd.pose.y) < 30.0).count();
-                let rowends: Vec<_> = [c.right_row, c.left_row].into_iter().flatten().map(|r| { let pl = &m.rows[r as usize].polyline; if e == 0 { pl[0] } else { pl[pl.len() - 1] } }).collect();
-                eprintln!("  corr {k} end {e} at ({:.1},{:.1}) out {} in {} width {:.2} depth {:.2} tps {tps} row ends {rowends:?}", nd.pose.x, nd.pose.y, outd[nd.id as usize], ind[nd.id as usize], c.width_m, c.ends[e].headland_depth_m);
-            }
-        }
+#[ignore = "known gap: corner corridors whose end lies in the side headland (outward along the block's edge, an obstacle at the end point) still lack headland links"]
+fn every_access_point_reaches_every_other_on_corner_heavy_blocks() {
+    for seed in [12, 13] {
+        check_block(seed);
     }
 }

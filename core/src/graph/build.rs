@@ -10,6 +10,12 @@ use crate::semantic::{CellState, Occupancy};
 const CHECK_STEP_M: f32 = 0.2;
 /// Step by which turn-around points are pushed outward, metres.
 const TP_STEP_M: f32 = 0.25;
+/// How far inside a corridor an Ackermann turn may leave or join its lane
+/// when none fits at the corridor's end, metres.
+const FALLBACK_REACH_M: f32 = 25.0;
+/// How many corridors a headland segment between turn-around points may
+/// pass, where the corridor ends between have none or the way is blocked.
+const TP_SKIP: usize = 4;
 
 /// Builds the navigation graph (see the module docs).
 ///
@@ -45,7 +51,7 @@ pub fn build(rows: &RowMap, trees: &[RowTree], grid: Option<&Occupancy>, origin:
 }
 
 /// Where a lane meets the headland: its end node and the end's pose outward.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct LaneEnd {
     node: u32,
     corridor: usize,
@@ -53,6 +59,8 @@ struct LaneEnd {
     end: usize,
     /// True when the lane leaves the corridor here.
     exit: bool,
+    /// The lane's nodes from this end inward.
+    inward: Vec<u32>,
 }
 
 struct Builder<'a> {
@@ -134,6 +142,8 @@ impl<'a> Builder<'a> {
             }
             let n1 = self.node(Pose::new(end[0], end[1], heading_at(f32::INFINITY)), NodeKind::CorridorEnd, cid);
             chain.push(n1);
+            let from_start = chain.clone();
+            let from_end: Vec<u32> = chain.iter().rev().copied().collect();
             if !dir_forward {
                 chain.reverse();
             }
@@ -143,8 +153,8 @@ impl<'a> Builder<'a> {
             }
             let corridor = c.id as usize;
             // Forward lanes enter at the start (end 0) and exit at the end (end 1).
-            self.lane_ends.push(LaneEnd { node: n0, corridor, end: 0, exit: !dir_forward });
-            self.lane_ends.push(LaneEnd { node: n1, corridor, end: 1, exit: dir_forward });
+            self.lane_ends.push(LaneEnd { node: n0, corridor, end: 0, exit: !dir_forward, inward: from_start });
+            self.lane_ends.push(LaneEnd { node: n1, corridor, end: 1, exit: dir_forward, inward: from_end });
         }
         self.g.lanes.push(Lane { corridor_id: c.id, centreline: line.clone(), half_width_m: 0.5 * c.width_m.max(self.vehicle.width_m), forward, backward });
     }
@@ -223,14 +233,22 @@ impl<'a> Builder<'a> {
                 departures.entry((le.corridor, le.end)).or_default().push(n);
             }
         }
-        // Along the headland between neighbouring turn-around points, both ways.
+        // Along the headland between neighbouring turn-around points, both
+        // ways; past a corridor end without one (or a blocked stretch) to
+        // the next turn-around point that a clear segment reaches.
         #[expect(clippy::needless_range_loop, reason = "e indexes both ends of two corridors")]
         for e in 0..2 {
             for k in 0..n_corr.saturating_sub(1) {
-                let (Some(a), Some(b)) = (tps[k][e], tps[k + 1][e]) else { continue };
-                for (from, to, fk, tk) in [(a, b, k, k + 1), (b, a, k + 1, k)] {
+                let Some(a) = tps[k][e] else { continue };
+                let hw = self.vehicle.half_width_m();
+                let next = (k + 1..n_corr.min(k + 1 + TP_SKIP)).find_map(|j| {
+                    let b = tps[j][e]?;
+                    self.pieces_clear(&[Piece::Line { from: a, to: b }], hw).then_some((j, b))
+                });
+                let Some((j, b)) = next else { continue };
+                for (from, to, fk, tk) in [(a, b, k, j), (b, a, j, k)] {
                     let seg = vec![Piece::Line { from, to }];
-                    if !self.pieces_clear(&seg, self.vehicle.half_width_m()) {
+                    if !self.pieces_clear(&seg, hw) {
                         continue;
                     }
                     let h = heading_of(from, to, 0.0);
@@ -279,36 +297,136 @@ impl<'a> Builder<'a> {
 
     /// Ackermann: Dubins headland turns where they fit, after a straight
     /// run out of the corridor and before a straight run into the next.
+    ///
+    /// A lane end left without a turn (typically where the rows beside a
+    /// corridor end at different places, so the corridor end lies close to
+    /// the block's edge) gets turns that leave or join the lane earlier, at
+    /// one of its nodes past the shorter row's end, where the open side
+    /// leaves room.
     fn dubins_headlands(&mut self) {
-        let r = self.vehicle.min_turning_radius_m;
-        let margin = self.vehicle.half_width_m();
         let ends = self.lane_ends.clone();
         let outs: Vec<[f32; 2]> = self.rows.corridors.iter().map(|c| [self.run_out(c, 0), self.run_out(c, 1)]).collect();
-        for x in ends.iter().filter(|l| l.exit) {
-            for y in ends.iter().filter(|l| !l.exit && l.end == x.end) {
+        let mut has_out = vec![false; ends.len()];
+        let mut has_in = vec![false; ends.len()];
+        for (i, x) in ends.iter().enumerate().filter(|(_, l)| l.exit) {
+            for (j, y) in ends.iter().enumerate().filter(|(_, l)| !l.exit && l.end == x.end) {
                 if x.corridor.abs_diff(y.corridor) > self.reach as usize {
                     continue;
                 }
-                let (a, b) = (self.g.nodes[x.node as usize].pose, self.g.nodes[y.node as usize].pose);
                 let (da, db) = (outs[x.corridor][x.end], outs[y.corridor][y.end]);
-                let a2 = Pose::new(a.x + da * a.heading.cos(), a.y + da * a.heading.sin(), a.heading);
-                let b2 = Pose::new(b.x - db * b.heading.cos(), b.y - db * b.heading.sin(), b.heading);
-                let Some((turn, _)) = dubins::shortest(a2, b2, r) else { continue };
-                let mut pieces = Vec::with_capacity(turn.len() + 2);
-                if da > 0.0 {
-                    pieces.push(Piece::Line { from: [a.x, a.y], to: [a2.x, a2.y] });
-                }
-                pieces.extend(turn);
-                if db > 0.0 {
-                    pieces.push(Piece::Line { from: [b2.x, b2.y], to: [b.x, b.y] });
-                }
-                if self.pieces_clear(&pieces, margin) {
-                    let (lo, hi) = (x.corridor.min(y.corridor), x.corridor.max(y.corridor));
-                    let row = (lo < hi).then(|| self.rows.corridors[lo].left_row).flatten();
-                    self.edge(x.node, y.node, pieces, EdgeClass::Turn, row, None);
+                if self.dubins_turn(x, x.node, da, y, y.node, db) {
+                    has_out[i] = true;
+                    has_in[j] = true;
                 }
             }
         }
+        // Fallback: lane ends without a turn leave or join the lane earlier.
+        for (i, x) in ends.iter().enumerate().filter(|(_, l)| l.exit) {
+            if has_out[i] {
+                continue;
+            }
+            let near: Vec<u32> = x.inward.iter().skip(1).copied().take_while(|&n| self.dist(n, x.node) <= FALLBACK_REACH_M).collect();
+            for src in near {
+                let mut found = false;
+                for y in ends.iter().filter(|l| !l.exit && l.end == x.end && l.corridor != x.corridor) {
+                    if x.corridor.abs_diff(y.corridor) <= self.reach as usize {
+                        found |= self.dubins_turn(x, src, 0.0, y, y.node, outs[y.corridor][y.end]);
+                    }
+                }
+                if found {
+                    break;
+                }
+            }
+        }
+        for (j, y) in ends.iter().enumerate().filter(|(_, l)| !l.exit) {
+            if has_in[j] {
+                continue;
+            }
+            let near: Vec<u32> = y.inward.iter().skip(1).copied().take_while(|&n| self.dist(n, y.node) <= FALLBACK_REACH_M).collect();
+            for dst in near {
+                let mut found = false;
+                for x in ends.iter().filter(|l| l.exit && l.end == y.end && l.corridor != y.corridor) {
+                    if x.corridor.abs_diff(y.corridor) <= self.reach as usize {
+                        found |= self.dubins_turn(x, x.node, outs[x.corridor][x.end], y, dst, 0.0);
+                    }
+                }
+                if found {
+                    break;
+                }
+            }
+        }
+        // Where the turns within reach leave the block cut in two (an
+        // obstacle in the headland, a corner of a rotated block), turns
+        // reaching further, one corridor more at a time, until it is whole.
+        let max_reach = (2 * self.reach as usize).max(8).min(self.rows.corridors.len());
+        for extra in self.reach as usize + 1..=max_reach {
+            if self.access_connected() {
+                break;
+            }
+            for x in ends.iter().filter(|l| l.exit) {
+                for y in ends.iter().filter(|l| !l.exit && l.end == x.end && l.corridor.abs_diff(x.corridor) == extra) {
+                    self.dubins_turn(x, x.node, outs[x.corridor][x.end], y, y.node, outs[y.corridor][y.end]);
+                }
+            }
+        }
+    }
+
+    /// Whether every access point reaches, and is reached from, the first one.
+    fn access_connected(&self) -> bool {
+        let n = self.g.nodes.len();
+        let Some(first) = self.g.nodes.iter().position(|nd| nd.kind == NodeKind::Access) else { return true };
+        let mut fwd: Vec<Vec<u32>> = vec![Vec::new(); n];
+        let mut bwd: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for e in &self.g.edges {
+            fwd[e.from as usize].push(e.to);
+            bwd[e.to as usize].push(e.from);
+        }
+        [fwd, bwd].iter().all(|adj| {
+            let mut seen = vec![false; n];
+            seen[first] = true;
+            #[expect(clippy::cast_possible_truncation, reason = "graphs are far below 4 billion nodes")]
+            let mut stack = vec![first as u32];
+            while let Some(u) = stack.pop() {
+                for &v in &adj[u as usize] {
+                    if !seen[v as usize] {
+                        seen[v as usize] = true;
+                        stack.push(v);
+                    }
+                }
+            }
+            self.g.nodes.iter().all(|nd| nd.kind != NodeKind::Access || seen[nd.id as usize])
+        })
+    }
+
+    fn dist(&self, a: u32, b: u32) -> f32 {
+        let (a, b) = (self.g.nodes[a as usize].pose, self.g.nodes[b as usize].pose);
+        (a.x - b.x).hypot(a.y - b.y)
+    }
+
+    /// Adds the Dubins turn from node `from` (on `x`'s lane, driving `da`
+    /// straight first) to node `to` (on `y`'s lane, after `db` straight) if
+    /// it clears the rows and stays on free cells.
+    fn dubins_turn(&mut self, x: &LaneEnd, from: u32, da: f32, y: &LaneEnd, to: u32, db: f32) -> bool {
+        let r = self.vehicle.min_turning_radius_m;
+        let (a, b) = (self.g.nodes[from as usize].pose, self.g.nodes[to as usize].pose);
+        let a2 = Pose::new(a.x + da * a.heading.cos(), a.y + da * a.heading.sin(), a.heading);
+        let b2 = Pose::new(b.x - db * b.heading.cos(), b.y - db * b.heading.sin(), b.heading);
+        let Some((turn, _)) = dubins::shortest(a2, b2, r) else { return false };
+        let mut pieces = Vec::with_capacity(turn.len() + 2);
+        if da > 0.0 {
+            pieces.push(Piece::Line { from: [a.x, a.y], to: [a2.x, a2.y] });
+        }
+        pieces.extend(turn);
+        if db > 0.0 {
+            pieces.push(Piece::Line { from: [b2.x, b2.y], to: [b.x, b.y] });
+        }
+        if !self.pieces_clear(&pieces, self.vehicle.half_width_m()) {
+            return false;
+        }
+        let (lo, hi) = (x.corridor.min(y.corridor), x.corridor.max(y.corridor));
+        let row = (lo < hi).then(|| self.rows.corridors[lo].left_row).flatten();
+        self.edge(from, to, pieces, EdgeClass::Turn, row, None);
+        true
     }
 
     fn finish(mut self) -> NavGraph {

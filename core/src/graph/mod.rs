@@ -26,10 +26,18 @@
 //!    row ends and lies on free cells. Arrival and departure nodes there
 //!    (from and to the corridor, and to the neighbouring turn-around points)
 //!    are joined by pivot edges: the only place the vehicle turns on the spot.
+//!    Headland segments join each turn-around point to the next one along
+//!    the headland that a clear segment reaches (skipping corridor ends
+//!    without one or a blocked stretch).
 //! 4. Headlands, Ackermann: a Dubins path of the minimum turning radius from
 //!    each corridor's exit to the entries of corridors up to
 //!    `ackermann_reach` away at the same end, kept only where it clears the
 //!    row ends and stays on free cells (it fits the free headland width).
+//!    A lane end left without a turn (rows ending far apart put the corridor
+//!    end close to the block's edge) leaves or joins its lane at an earlier
+//!    node, up to 25 m in. If the access points are still not all mutually
+//!    reachable (a corner, an obstacle in the headland), turns reaching one
+//!    corridor further at a time are added, up to `max(2 * reach, 8)`.
 //!
 //! # Notes
 //! Nodes and edges have ids unique across both (edges are numbered after
@@ -209,8 +217,9 @@ impl VehicleProfile {
 pub struct GraphParams {
     /// The vehicle. Default: [`VehicleProfile::differential_drive`].
     pub vehicle: VehicleProfile,
-    /// Ackermann headland turns join corridors up to this many apart.
-    /// Default: [`DEFAULT_ACKERMANN_REACH`].
+    /// Ackermann headland turns join corridors up to this many apart (further,
+    /// up to `max(2 * reach, 8)`, only where needed to keep every access point
+    /// reachable). Default: [`DEFAULT_ACKERMANN_REACH`].
     pub ackermann_reach: u32,
 }
 

@@ -28,7 +28,7 @@ fn shipped_bytes() -> Vec<u8> {
 #[test]
 fn held_out_structured_orchard_is_detected_like_the_paper_or_better() {
     // Seed 1001 is never drawn by training (7000-7399) or validation (500000+).
-    let scene = generate_scene(&SceneParams { size_m: [40.0, 40.0], ..SceneParams::new(Family::Structured, 1001) }).expect("scene");
+    let scene = generate_scene(&SceneParams { size_m: [50.0, 50.0], ..SceneParams::new(Family::Structured, 1001) }).expect("scene");
     let map = scan(&scene, &LidarParams::default()).expect("scan");
     let ground = classify_ground(&map.cloud, &CsfParams::default()).expect("ground");
     let det = shipped();

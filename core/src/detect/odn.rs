@@ -65,6 +65,17 @@ pub struct WeightsHeader {
     pub training: serde_json::Value,
 }
 
+impl WeightsHeader {
+    /// Checks the network shape is buildable and takes the grid the encoding makes.
+    fn check_shape(&self) -> Result<(), DetectError> {
+        self.config.validate().map_err(|m| DetectError::Weights(format!("network shape: {m}")))?;
+        if self.config.cells != self.bev.cells {
+            return Err(DetectError::Weights(format!("network takes {} cells, encoding makes {}", self.config.cells, self.bev.cells)));
+        }
+        Ok(())
+    }
+}
+
 /// The loaded detector.
 #[derive(Debug)]
 pub struct OdnDetector {
@@ -137,10 +148,7 @@ impl OdnDetector {
         if header.format != WEIGHTS_FORMAT {
             return Err(bad(format!("format {:?}, this build reads {WEIGHTS_FORMAT:?}", header.format)));
         }
-        header.config.validate().map_err(|m| bad(format!("network shape: {m}")))?;
-        if header.config.cells != header.bev.cells {
-            return Err(bad(format!("network takes {} cells, encoding makes {}", header.config.cells, header.bev.cells)));
-        }
+        header.check_shape()?;
         let at = 12 + json_len;
         let mut word = [0u8; 8];
         word.copy_from_slice(&bytes[at..at + 8]);
@@ -176,10 +184,7 @@ impl OdnDetector {
     /// # Errors
     /// When the header's shape and encoding disagree.
     pub fn from_model(model: &Odn, header: WeightsHeader) -> Result<Self, DetectError> {
-        header.config.validate().map_err(DetectError::Weights)?;
-        if header.config.cells != header.bev.cells {
-            return Err(DetectError::Weights(format!("network takes {} cells, encoding makes {}", header.config.cells, header.bev.cells)));
-        }
+        header.check_shape()?;
         Ok(Self { model: model.valid(), header, device: Device::flex() })
     }
 

@@ -17,8 +17,10 @@
 //! - [`synth`]: a LiDAR orchard simulator that scans randomised orchard
 //!   scenes and writes ground truth beside the map.
 //!
-//! Stages that follow (ground, detection, rows, navigation graph, routes) each
-//! get a module named after what they do.
+//! - [`rows`], [`semantic`], [`graph`], [`route`]: tree rows, the semantic
+//!   map, the heading-aware navigation graph and route queries;
+//!   [`pipeline`] runs every stage on one map.
+//! - [`fleet`]: conflict-free timed plans for several robots at once.
 
 pub mod bev;
 pub mod cloud;
@@ -32,5 +34,6 @@ pub mod pipeline;
 pub mod route;
 pub mod rows;
 pub mod semantic;
+pub mod fleet;
 
 pub use cloud::{Aabb, PointCloud};

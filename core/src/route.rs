@@ -188,11 +188,15 @@ pub struct SearchBuffers {
     pts: Vec<[f32; 2]>,
 }
 
+/// A drivable connection between a free pose and a graph node.
 #[derive(Debug, Clone, PartialEq)]
-struct Join {
-    node: u32,
-    cost_s: f32,
-    pieces: Vec<Piece>,
+pub(crate) struct Join {
+    /// The node joined.
+    pub(crate) node: u32,
+    /// Time at the aisle speed, seconds.
+    pub(crate) cost_s: f32,
+    /// Geometry, in driving order.
+    pub(crate) pieces: Vec<Piece>,
 }
 
 /// A uniform grid of items over the graph's bounds.
@@ -321,6 +325,17 @@ impl Router {
         &self.graph
     }
 
+    /// Indices of the edges leaving node `u`.
+    pub(crate) fn out_edges(&self, u: u32) -> &[u32] {
+        let u = u as usize;
+        &self.out_edges[self.out_start[u] as usize..self.out_start[u + 1] as usize]
+    }
+
+    /// The access nodes of a tree on one side of its row.
+    pub(crate) fn access(&self, tree_id: u32, side: Side) -> Option<&[u32]> {
+        self.access.get(&(tree_id, side)).map(Vec::as_slice)
+    }
+
     /// Fresh buffers sized for this graph.
     #[must_use]
     pub fn buffers(&self) -> SearchBuffers {
@@ -329,7 +344,7 @@ impl Router {
     }
 
     /// The row whose footprint contains `p`, grown by `margin`.
-    fn row_at(&self, p: [f32; 2], margin: f32) -> Option<u32> {
+    pub(crate) fn row_at(&self, p: [f32; 2], margin: f32) -> Option<u32> {
         self.segment_grid.near(p[0], p[1], 0.0).find_map(|s| {
             let (k, a, b) = self.segments[s as usize];
             let row = &self.graph.rows[k as usize];
@@ -338,7 +353,7 @@ impl Router {
     }
 
     /// Step 1: checks a pose.
-    fn check_pose(&self, end: End, pose: Pose) -> Result<(), RouteError> {
+    pub(crate) fn check_pose(&self, end: End, pose: Pose) -> Result<(), RouteError> {
         if !pose.is_finite() {
             return Err(RouteError::NonFinitePose { end, pose });
         }
@@ -368,7 +383,7 @@ impl Router {
     }
 
     /// A Dubins join from `a` to `b` if it is drivable (see the module docs).
-    fn join(&self, a: Pose, b: Pose, pts: &mut Vec<[f32; 2]>) -> Option<(Vec<Piece>, f32)> {
+    pub(crate) fn join(&self, a: Pose, b: Pose, pts: &mut Vec<[f32; 2]>) -> Option<(Vec<Piece>, f32)> {
         let d = (b.x - a.x).hypot(b.y - a.y);
         if d < 1e-3 && wrap(b.heading - a.heading).abs() < 1e-3 {
             return Some((Vec::new(), 0.0));
@@ -385,7 +400,7 @@ impl Router {
     }
 
     /// Step 2: joins of `pose` to nodes ahead (start) or from nodes behind (goal).
-    fn joins(&self, pose: Pose, end: End, pts: &mut Vec<[f32; 2]>, out: &mut Vec<Join>) {
+    pub(crate) fn joins(&self, pose: Pose, end: End, pts: &mut Vec<[f32; 2]>, out: &mut Vec<Join>) {
         out.clear();
         let (s, c) = pose.heading.sin_cos();
         let speed = self.graph.vehicle.aisle_speed_mps;

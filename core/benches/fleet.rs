@@ -1,0 +1,91 @@
+//! Fleet planning on a 2000-tree orchard graph: 20 and 100 robots, each
+//! starting in an aisle and sent to a random tree. Prints, per instance,
+//! the makespan against its lower bound (every robot alone), the sum of
+//! times against the sum of independent times, the waits, and what the
+//! independent checker finds in the joint plans and in independent routes.
+//!
+//! `cargo bench -p orchard-core --bench fleet`
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use orchard_core::fleet::{check, CheckParams, FleetParams, FleetPlanner, FleetRequest, RobotSpec};
+use orchard_core::graph::{build, GraphParams, NodeKind, Pose, VehicleProfile};
+use orchard_core::route::{Goal, Router};
+use orchard_core::rows::{find_rows, RowParams, RowTree};
+use orchard_core::semantic::{CellState, Occupancy};
+use orchard_core::synth::{generate_scene, Family, SceneParams};
+use rand::{RngExt as _, SeedableRng as _};
+
+fn router(vehicle: VehicleProfile) -> Router {
+    let scene = generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, 11) }).expect("scene");
+    let t = scene.traversable(0.1);
+    let g = &t.grid;
+    let cells = t.cells.iter().flat_map(|r| r.bytes().map(|b| if b == b'1' { CellState::Free } else { CellState::Occupied })).collect();
+    let grid = Occupancy::from_cells(g.origin, g.cell_m, g.cols, g.rows, cells, Vec::new()).expect("grid");
+    let trees: Vec<RowTree> = scene.trees.iter().map(|t| RowTree { id: t.id, xy: t.trunk, crown_diameter_m: t.crown_diameter_m }).collect();
+    let rows = find_rows(&trees, Some(&grid), &RowParams::default()).expect("rows");
+    let graph = build(&rows, &trees, Some(&grid), [0.0; 3], &GraphParams { vehicle, ..GraphParams::default() }).expect("graph");
+    eprintln!("{} trees, {} rows, {} nodes, {} edges", scene.trees.len(), rows.rows.len(), graph.nodes.len(), graph.edges.len());
+    Router::new(graph)
+}
+
+/// `n` robots on distinct access points (starts and goals each a separation apart).
+fn instance(router: &Router, planner: &FleetPlanner, n: usize, seed: u64) -> FleetRequest {
+    let g = router.graph();
+    let access: Vec<_> = g.nodes.iter().filter(|nd| nd.kind == NodeKind::Access).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let sep = planner.min_spacing_m() + 0.1;
+    let (mut starts, mut goals): (Vec<Pose>, Vec<Pose>) = (Vec::new(), Vec::new());
+    let mut robots = Vec::new();
+    while robots.len() < n {
+        let a = access[rng.random_range(0..access.len())];
+        let b = access[rng.random_range(0..access.len())];
+        let s = Pose::new(a.pose.x - 0.3 * a.pose.heading.cos(), a.pose.y - 0.3 * a.pose.heading.sin(), a.pose.heading);
+        let far = |v: &[Pose], p: Pose| v.iter().all(|q| (q.x - p.x).hypot(q.y - p.y) > sep);
+        if !far(&starts, s) || !far(&goals, b.pose) {
+            continue;
+        }
+        starts.push(s);
+        goals.push(b.pose);
+        let (Some(tree_id), Some(side)) = (b.tree_id, b.side) else { continue };
+        robots.push(RobotSpec { id: format!("robot-{}", robots.len()), start: s, goals: vec![Goal::Tree { tree_id, side }], speed_mps: None, earliest_start_s: 0.0, dwell_s: 0.0 });
+    }
+    FleetRequest { robots, moving: Vec::new() }
+}
+
+fn bench(c: &mut Criterion) {
+    for (name, vehicle) in [("diff", VehicleProfile::differential_drive()), ("ackermann", VehicleProfile::ackermann())] {
+        let router = router(vehicle);
+        let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+        eprintln!("{name}: capacity {} robots at {:.2} m", planner.capacity(), planner.separation_m());
+        let mut group = c.benchmark_group(format!("fleet/{name}"));
+        group.sample_size(10);
+        for n in [20usize, 100] {
+            let req = instance(&router, &planner, n, 7 + n as u64);
+            let plan = planner.plan(&router, &req).expect("plan");
+            let conflicts = check(router.graph(), &plan.plans, &CheckParams::new(planner.separation_m()));
+            let alone = planner.independent(&router, &req).expect("independent");
+            let alone_conflicts = check(router.graph(), &alone, &CheckParams::new(planner.separation_m()));
+            eprintln!(
+                "{name} {n} robots: makespan {:.1} s vs bound {:.1} s (ratio {:.3}), sum {:.1} s vs {:.1} s (ratio {:.3}), waits {:.1} s, {} orders; checker: {} conflicts in the plan, {} in independent routes",
+                plan.makespan_s,
+                plan.lower_bound_makespan_s,
+                plan.makespan_s / plan.lower_bound_makespan_s,
+                plan.sum_of_times_s,
+                plan.lower_bound_sum_s,
+                plan.sum_of_times_s / plan.lower_bound_sum_s,
+                plan.total_wait_s,
+                plan.attempts,
+                conflicts.len(),
+                alone_conflicts.len(),
+            );
+            group.bench_function(format!("{n}_robots"), |b| b.iter(|| black_box(planner.plan(&router, &req).expect("plan"))));
+        }
+        group.bench_function("prepare", |b| b.iter(|| black_box(FleetPlanner::new(&router, FleetParams::default()).expect("planner"))));
+        group.finish();
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

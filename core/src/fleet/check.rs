@@ -1,0 +1,278 @@
+//! An independent checker of fleet plans: it knows nothing of cells or
+//! reservations. It simulates every robot along its timed path (linear
+//! between the path's poses, parked at its last pose for ever) and reports
+//! every broken rule.
+//!
+//! Rules:
+//! - [`ConflictKind::TooClose`]: two robots closer than the separation
+//!   (unless a tree row stands between them).
+//! - [`ConflictKind::HeadOn`]: two robots in the same single-lane aisle at
+//!   the same time, moving opposite ways.
+//! - [`ConflictKind::SharedTurn`]: a robot comes within the separation of
+//!   the area another sweeps while it turns (a Dubins headland turn or a
+//!   pivot), during that turn: a turn area is held by one robot at a time.
+//! - [`ConflictKind::WaitInTurn`]: a robot stops between two turning motions.
+//! - [`ConflictKind::WaitInAisle`]: a robot stops inside a single-lane aisle
+//!   other than at its start or one of its goals: it entered an aisle
+//!   whose way out was not clear.
+
+use std::collections::HashSet;
+
+use crate::graph::{dubins::wrap, Lane, NavGraph};
+
+use super::RobotPlan;
+
+/// Default simulation step, seconds.
+pub const DEFAULT_CHECK_STEP_S: f64 = 0.05;
+/// Default tolerance on distances, metres.
+pub const DEFAULT_CHECK_TOLERANCE_M: f32 = 0.05;
+/// Curvature above which a motion counts as a turn, 1/m (radius under 8 m).
+const TURN_CURVATURE: f32 = 0.125;
+
+/// Parameters of the checker.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckParams {
+    /// Least distance between two robots' centres, metres.
+    pub separation_m: f32,
+    /// Simulation step, seconds. Default: [`DEFAULT_CHECK_STEP_S`].
+    pub step_s: f64,
+    /// Tolerance on distances, metres. Default: [`DEFAULT_CHECK_TOLERANCE_M`].
+    pub tolerance_m: f32,
+}
+
+impl CheckParams {
+    /// Checks at `separation_m` with the default step and tolerance.
+    #[must_use]
+    pub fn new(separation_m: f32) -> Self {
+        Self { separation_m, step_s: DEFAULT_CHECK_STEP_S, tolerance_m: DEFAULT_CHECK_TOLERANCE_M }
+    }
+}
+
+/// What rule a conflict breaks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConflictKind {
+    /// Closer than the separation.
+    TooClose,
+    /// Opposite ways in one single-lane aisle.
+    HeadOn,
+    /// In a turn area another robot is turning in.
+    SharedTurn,
+    /// Stopped inside a turn.
+    WaitInTurn,
+    /// Stopped inside a single-lane aisle away from its start and goals.
+    WaitInAisle,
+}
+
+/// A broken rule.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Conflict {
+    /// The rule.
+    pub kind: ConflictKind,
+    /// The robots involved.
+    pub robots: Vec<String>,
+    /// When it starts, seconds.
+    pub t_s: f64,
+    /// Where, local frame.
+    pub at: [f32; 2],
+}
+
+/// Position and heading of a plan at time `t`, moving a cursor forward.
+fn state_at(plan: &RobotPlan, t: f64, cursor: &mut usize) -> [f32; 3] {
+    let p = &plan.path;
+    while *cursor + 1 < p.len() && p[*cursor + 1].t <= t {
+        *cursor += 1;
+    }
+    let a = p[*cursor];
+    if *cursor + 1 >= p.len() || t <= a.t {
+        return [a.x, a.y, a.heading];
+    }
+    let b = p[*cursor + 1];
+    let span = b.t - a.t;
+    #[expect(clippy::cast_possible_truncation, reason = "a fraction in [0, 1]")]
+    let f = if span > 0.0 { ((t - a.t) / span).clamp(0.0, 1.0) as f32 } else { 1.0 };
+    [a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), wrap(a.heading + f * wrap(b.heading - a.heading))]
+}
+
+fn cross(o: [f32; 2], a: [f32; 2], b: [f32; 2]) -> f32 {
+    (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+}
+
+fn segments_cross(p: [f32; 2], q: [f32; 2], a: [f32; 2], b: [f32; 2]) -> bool {
+    let (d1, d2) = (cross(a, b, p), cross(a, b, q));
+    let (d3, d4) = (cross(p, q, a), cross(p, q, b));
+    d1 * d2 < 0.0 && d3 * d4 < 0.0
+}
+
+/// Whether a tree row's centre line lies between `p` and `q`.
+fn row_between(graph: &NavGraph, p: [f32; 2], q: [f32; 2]) -> bool {
+    graph.rows.iter().any(|r| r.polyline.windows(2).any(|w| segments_cross(p, q, w[0], w[1])))
+}
+
+/// A single-lane aisle and its box.
+struct Aisle<'a> {
+    lane: &'a Lane,
+    length: f32,
+    bbox: [f32; 4],
+}
+
+fn aisles(graph: &NavGraph) -> Vec<Aisle<'_>> {
+    graph
+        .lanes
+        .iter()
+        .filter(|l| l.forward != l.backward && l.centreline.len() >= 2)
+        .map(|lane| {
+            let g = lane.half_width_m + 0.5;
+            let mut bbox = [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
+            for p in &lane.centreline {
+                bbox = [bbox[0].min(p[0] - g), bbox[1].min(p[1] - g), bbox[2].max(p[0] + g), bbox[3].max(p[1] + g)];
+            }
+            let length = lane.centreline.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+            Aisle { lane, length, bbox }
+        })
+        .collect()
+}
+
+/// The aisle `p` is inside (at least `end_margin` from both ends) and the
+/// direction along it.
+fn aisle_at(aisles: &[Aisle<'_>], p: [f32; 2], end_margin: f32) -> Option<(usize, f32)> {
+    aisles.iter().enumerate().find_map(|(k, a)| {
+        if p[0] < a.bbox[0] || p[0] > a.bbox[2] || p[1] < a.bbox[1] || p[1] > a.bbox[3] {
+            return None;
+        }
+        let (s, foot) = crate::graph::build_project(&a.lane.centreline, p);
+        let inside = (p[0] - foot[0]).hypot(p[1] - foot[1]) <= a.lane.half_width_m + 0.3 && s > end_margin && s < a.length - end_margin;
+        inside.then(|| (k, crate::graph::build_tangent(&a.lane.centreline, s)))
+    })
+}
+
+/// A maneuver: consecutive turning motions of one robot.
+struct Maneuver {
+    robot: usize,
+    t0: f64,
+    t1: f64,
+    swept: Vec<[f32; 2]>,
+    bbox: [f32; 4],
+}
+
+fn is_turning(a: &super::TimedPose, b: &super::TimedPose) -> bool {
+    let dh = wrap(b.heading - a.heading).abs();
+    let len = (b.x - a.x).hypot(b.y - a.y);
+    dh > 0.02 && (len < 1e-3 || dh / len > TURN_CURVATURE)
+}
+
+fn is_still(a: &super::TimedPose, b: &super::TimedPose) -> bool {
+    b.t - a.t > 0.05 && (b.x - a.x).hypot(b.y - a.y) < 1e-3 && wrap(b.heading - a.heading).abs() < 1e-3
+}
+
+/// Checks `plans` on `graph`; returns every conflict found (empty: the plans keep every rule).
+#[must_use]
+#[expect(clippy::too_many_lines, reason = "one rule after another, each short")]
+pub fn check(graph: &NavGraph, plans: &[RobotPlan], params: &CheckParams) -> Vec<Conflict> {
+    let mut out = Vec::new();
+    let aisles = aisles(graph);
+    let sep = params.separation_m - params.tolerance_m;
+    // Waits inside turns and inside aisles; maneuvers.
+    let mut maneuvers = Vec::new();
+    for (i, plan) in plans.iter().enumerate() {
+        let p = &plan.path;
+        let mut current: Option<Maneuver> = None;
+        for k in 0..p.len().saturating_sub(1) {
+            let (a, b) = (&p[k], &p[k + 1]);
+            if is_still(a, b) {
+                let turning_before = (0..k).rev().map(|j| (&p[j], &p[j + 1])).find(|(x, y)| !is_still(x, y) && (y.t - x.t) > 0.0).is_some_and(|(x, y)| is_turning(x, y));
+                let turning_after = (k + 1..p.len() - 1).map(|j| (&p[j], &p[j + 1])).find(|(x, y)| !is_still(x, y) && (y.t - x.t) > 0.0).is_some_and(|(x, y)| is_turning(x, y));
+                if turning_before && turning_after {
+                    out.push(Conflict { kind: ConflictKind::WaitInTurn, robots: vec![plan.robot.clone()], t_s: a.t, at: [a.x, a.y] });
+                }
+                let at_rest = plan.rests.iter().any(|r| (r.x - a.x).hypot(r.y - a.y) < 0.3);
+                if !at_rest && aisle_at(&aisles, [a.x, a.y], 1.0).is_some() {
+                    out.push(Conflict { kind: ConflictKind::WaitInAisle, robots: vec![plan.robot.clone()], t_s: a.t, at: [a.x, a.y] });
+                }
+            }
+            if is_turning(a, b) {
+                let m = current.get_or_insert_with(|| Maneuver { robot: i, t0: a.t, t1: a.t, swept: vec![[a.x, a.y]], bbox: [a.x, a.y, a.x, a.y] });
+                m.t1 = b.t;
+                m.swept.push([b.x, b.y]);
+                m.bbox = [m.bbox[0].min(b.x), m.bbox[1].min(b.y), m.bbox[2].max(b.x), m.bbox[3].max(b.y)];
+            } else if let Some(m) = current.take() {
+                maneuvers.push(m);
+            }
+        }
+        if let Some(m) = current.take() {
+            maneuvers.push(m);
+        }
+    }
+    // Simulation.
+    let end = plans.iter().filter_map(|p| p.path.last().map(|l| l.t)).fold(0.0, f64::max) + 1.0;
+    let mut cursors = vec![0usize; plans.len()];
+    let mut ahead = vec![0usize; plans.len()];
+    let mut close: HashSet<(usize, usize)> = HashSet::new();
+    let mut head_on: HashSet<(usize, usize)> = HashSet::new();
+    let mut shared: HashSet<(usize, usize)> = HashSet::new();
+    let mut pos = vec![[0.0f32; 3]; plans.len()];
+    let mut lane = vec![None; plans.len()];
+    let mut t = 0.0;
+    while t <= end {
+        for (i, plan) in plans.iter().enumerate() {
+            pos[i] = state_at(plan, t, &mut cursors[i]);
+            let next = state_at(plan, t + params.step_s, &mut ahead[i]);
+            let v = [next[0] - pos[i][0], next[1] - pos[i][1]];
+            lane[i] = if v[0].hypot(v[1]) > 1e-4 {
+                aisle_at(&aisles, [pos[i][0], pos[i][1]], 0.5).map(|(k, tan)| (k, (v[0] * tan.cos() + v[1] * tan.sin()).signum()))
+            } else {
+                None
+            };
+        }
+        let mut now_close = HashSet::new();
+        let mut now_head_on = HashSet::new();
+        for i in 0..plans.len() {
+            for j in i + 1..plans.len() {
+                let (a, b) = ([pos[i][0], pos[i][1]], [pos[j][0], pos[j][1]]);
+                let d = (a[0] - b[0]).hypot(a[1] - b[1]);
+                if d < sep && !row_between(graph, a, b) {
+                    now_close.insert((i, j));
+                    if !close.contains(&(i, j)) {
+                        out.push(Conflict { kind: ConflictKind::TooClose, robots: vec![plans[i].robot.clone(), plans[j].robot.clone()], t_s: t, at: a });
+                    }
+                }
+                if let (Some((ka, sa)), Some((kb, sb))) = (lane[i], lane[j]) {
+                    if ka == kb && sa * sb < 0.0 {
+                        now_head_on.insert((i, j));
+                        if !head_on.contains(&(i, j)) {
+                            out.push(Conflict { kind: ConflictKind::HeadOn, robots: vec![plans[i].robot.clone(), plans[j].robot.clone()], t_s: t, at: a });
+                        }
+                    }
+                }
+            }
+        }
+        close = now_close;
+        head_on = now_head_on;
+        t += params.step_s;
+    }
+    // Turn areas.
+    for (mi, m) in maneuvers.iter().enumerate() {
+        for (j, plan) in plans.iter().enumerate() {
+            if j == m.robot || shared.contains(&(mi, j)) {
+                continue;
+            }
+            let mut cursor = 0;
+            let mut t = m.t0;
+            while t <= m.t1 {
+                let p = state_at(plan, t, &mut cursor);
+                let inside_box = p[0] >= m.bbox[0] - sep && p[0] <= m.bbox[2] + sep && p[1] >= m.bbox[1] - sep && p[1] <= m.bbox[3] + sep;
+                if inside_box {
+                    let q = [p[0], p[1]];
+                    let hit = m.swept.iter().find(|s| (s[0] - q[0]).hypot(s[1] - q[1]) < sep && !row_between(graph, **s, q));
+                    if let Some(s) = hit {
+                        shared.insert((mi, j));
+                        out.push(Conflict { kind: ConflictKind::SharedTurn, robots: vec![plans[m.robot].robot.clone(), plan.robot.clone()], t_s: t, at: *s });
+                        break;
+                    }
+                }
+                t += params.step_s;
+            }
+        }
+    }
+    out
+}

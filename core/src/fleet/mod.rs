@@ -1,0 +1,713 @@
+//! Fleet planning: timed, conflict-free routes for several robots at once.
+//!
+//! # Parameters
+//! A [`FleetRequest`]: the robots ([`RobotSpec`]: id, start pose, one or
+//! more goals, speed, earliest start, dwell at intermediate goals) and the
+//! timed paths of robots already moving ([`MovingPlan`]), which new plans
+//! respect. [`FleetParams`]: the separation kept between robots, the cell
+//! size of the reservation grid, search limits.
+//!
+//! # Returns
+//! A [`FleetPlan`]: per robot a timed path (poses with times, seconds from
+//! now), the waits inserted, its total time and its independent lower bound;
+//! and the fleet's makespan, sum of times and waits. Or a [`FleetError`]
+//! naming the robots concerned.
+//!
+//! # Algorithm
+//! Prioritised planning with a space-time reservation table, searched by
+//! safe-interval path planning (SIPP; Phillips and Likhachev, 2011) on the
+//! directed navigation graph.
+//! 1. Space: a grid of cells (default [`DEFAULT_CELL_M`]) over the graph. A
+//!    robot is a disc of half the separation; every edge knows the cells it
+//!    sweeps and, as distance driven and pivot time, when along the edge it
+//!    enters and leaves each. Turns (headland Dubins turns, pivots, curved
+//!    joins) hold all their cells for their whole duration: one robot per
+//!    turn area. Cells deep inside a row are dropped, so robots in
+//!    neighbouring aisles do not block each other.
+//! 2. Where a robot may wait: at its start, at corridor ends (before
+//!    entering an aisle or before turning) and at turn-around points, never
+//!    inside an aisle or a turn. A search step is therefore a *macro*: from
+//!    one wait place through the aisle's access points to the next wait
+//!    place (or to the goal), driven without stopping. Its earliest free
+//!    departure is found in one sweep over the forbidden departure
+//!    intervals of all its cells; a robot thus never enters an aisle it
+//!    cannot leave, and a head-on meeting in a one-way aisle cannot happen.
+//! 3. Per robot and goal, A* over (wait place, safe interval) states, the
+//!    cost being arrival time and the heuristic the exact time to the goal
+//!    ignoring other robots (a backward Dijkstra at the robot's speed). The
+//!    final goal must be free for ever after arrival (the robot parks);
+//!    intermediate goals for the dwell time.
+//! 4. Priorities: robots whose start lies on another's independent route
+//!    go first (they must move out of the way); then longer routes first.
+//!    Robots not yet planned hold their start cells for ever. When a robot
+//!    finds no plan it moves to the front and all are planned again, up to
+//!    [`FleetParams::max_attempts`] times.
+//!
+//! # Notes
+//! Prioritised planning is fast (each robot is one single-agent search) but
+//! incomplete: an instance may have a joint solution that no priority order
+//! finds; the error then names the robots left without a plan. Plans are
+//! not optimal: the makespan is compared with the lower bound (every robot
+//! alone) in [`FleetPlan`]. Conflict-based search would be optimal but
+//! grows exponentially with the number of robots sharing an aisle, which
+//! in an orchard is the common case. [`check`] verifies plans independently
+//! by simulating them in time.
+
+mod check;
+mod search;
+mod space;
+
+use std::collections::HashMap;
+
+use thiserror::Error;
+
+use crate::graph::{NodeKind, Pose};
+use crate::route::{End, Goal, RouteError, Router};
+
+pub use check::{check, CheckParams, Conflict, ConflictKind, DEFAULT_CHECK_STEP_S, DEFAULT_CHECK_TOLERANCE_M};
+use search::{Leg, LegEnd, LegStart, Searcher};
+use space::{CellGrid, Sweep, Table};
+
+/// Default cell of the reservation grid, metres.
+pub const DEFAULT_CELL_M: f32 = 0.25;
+/// Default gap kept between two robots' pivot circles, metres.
+pub const DEFAULT_GAP_M: f32 = 0.5;
+/// Default most priority orders tried.
+pub const DEFAULT_MAX_ATTEMPTS: u32 = 8;
+/// Default most search states per robot and goal.
+pub const DEFAULT_MAX_STATES: usize = 200_000;
+/// Default planning horizon, seconds.
+pub const DEFAULT_HORIZON_S: f64 = 4.0 * 3600.0;
+/// Most robots in one request.
+pub const MAX_ROBOTS: usize = 500;
+/// Most goals per robot.
+pub const MAX_GOALS: usize = 64;
+/// How soon after its earliest start a robot not yet planned is taken to leave, seconds.
+const START_SLACK_S: f64 = 1.0;
+/// Time margin kept on both sides of every reservation, seconds.
+const TIME_MARGIN_S: f64 = 0.1;
+
+/// Parameters of fleet planning.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct FleetParams {
+    /// Least distance between two robots' centres, metres. Default: twice
+    /// the vehicle's pivot radius plus [`DEFAULT_GAP_M`] (`None`).
+    pub separation_m: Option<f32>,
+    /// Cell of the reservation grid, metres. Default: [`DEFAULT_CELL_M`].
+    pub cell_m: f32,
+    /// Most priority orders tried. Default: [`DEFAULT_MAX_ATTEMPTS`].
+    pub max_attempts: u32,
+    /// Most search states per robot and goal. Default: [`DEFAULT_MAX_STATES`].
+    pub max_states: usize,
+    /// Latest time a plan may reach, seconds. Default: [`DEFAULT_HORIZON_S`].
+    pub horizon_s: f64,
+}
+
+impl Default for FleetParams {
+    fn default() -> Self {
+        Self { separation_m: None, cell_m: DEFAULT_CELL_M, max_attempts: DEFAULT_MAX_ATTEMPTS, max_states: DEFAULT_MAX_STATES, horizon_s: DEFAULT_HORIZON_S }
+    }
+}
+
+/// A pose at a time.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TimedPose {
+    /// x, metres.
+    pub x: f32,
+    /// y, metres.
+    pub y: f32,
+    /// Heading, radians CCW from +x.
+    pub heading: f32,
+    /// Time, seconds from the start of planning.
+    pub t: f64,
+}
+
+impl TimedPose {
+    /// A timed pose.
+    #[must_use]
+    pub fn new(x: f32, y: f32, heading: f32, t: f64) -> Self {
+        Self { x, y, heading, t }
+    }
+
+    /// The pose without its time.
+    #[must_use]
+    pub fn pose(&self) -> Pose {
+        Pose::new(self.x, self.y, self.heading)
+    }
+}
+
+/// One robot to plan for.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RobotSpec {
+    /// The robot's id.
+    pub id: String,
+    /// Where it is now.
+    pub start: Pose,
+    /// Where it goes, in order; it parks at the last.
+    pub goals: Vec<Goal>,
+    /// Its top speed, m/s (the graph's speed limits still apply). `None`: the limits.
+    pub speed_mps: Option<f32>,
+    /// Earliest time it may leave, seconds from now.
+    pub earliest_start_s: f64,
+    /// Time it stays at each intermediate goal, seconds.
+    pub dwell_s: f64,
+}
+
+/// A robot already moving, whose path new plans must respect.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MovingPlan {
+    /// The robot's id.
+    pub robot: String,
+    /// Its timed path; it is taken to stay at the last pose.
+    pub path: Vec<TimedPose>,
+}
+
+/// What to plan.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FleetRequest {
+    /// The robots.
+    pub robots: Vec<RobotSpec>,
+    /// Robots already moving.
+    pub moving: Vec<MovingPlan>,
+}
+
+/// A wait inserted into a plan.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Wait {
+    /// Where.
+    pub pose: Pose,
+    /// From, seconds.
+    pub from_s: f64,
+    /// Until, seconds.
+    pub until_s: f64,
+}
+
+/// One robot's plan.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RobotPlan {
+    /// The robot's id.
+    pub robot: String,
+    /// Timed path: poses at nodes, along turns, and at both ends of every wait.
+    pub path: Vec<TimedPose>,
+    /// Waits inserted (a stop at an intermediate goal is a dwell, not a wait).
+    pub waits: Vec<Wait>,
+    /// Arrival at each goal, seconds.
+    pub goal_arrivals_s: Vec<f64>,
+    /// Arrival at the last goal, seconds.
+    pub arrival_s: f64,
+    /// Arrival minus earliest start, seconds.
+    pub total_time_s: f64,
+    /// Sum of the waits, seconds.
+    pub wait_s: f64,
+    /// Length driven, metres.
+    pub length_m: f32,
+    /// The same robot's time alone on the graph: a lower bound, seconds.
+    pub independent_s: f64,
+    /// Poses where it may stand still: its start and its goals.
+    pub rests: Vec<Pose>,
+}
+
+/// Plans for the whole fleet.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FleetPlan {
+    /// One per robot, in request order.
+    pub plans: Vec<RobotPlan>,
+    /// Latest arrival, seconds.
+    pub makespan_s: f64,
+    /// Sum of total times, seconds.
+    pub sum_of_times_s: f64,
+    /// Sum of waits, seconds.
+    pub total_wait_s: f64,
+    /// Makespan if every robot were alone (earliest start plus independent time), seconds.
+    pub lower_bound_makespan_s: f64,
+    /// Sum of independent times, seconds.
+    pub lower_bound_sum_s: f64,
+    /// Priority orders tried.
+    pub attempts: u32,
+    /// The priority order that succeeded (robot ids).
+    pub order: Vec<String>,
+}
+
+/// A robot and what is wrong with it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RobotIssue {
+    /// The robot's id.
+    pub robot: String,
+    /// What is wrong.
+    pub reason: String,
+}
+
+/// Why the fleet could not be planned.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum FleetError {
+    /// The request is malformed.
+    #[error("{0}")]
+    Invalid(String),
+    /// Robots' requests are wrong (bad poses, unknown trees, unreachable goals).
+    #[error("{}", describe(.0))]
+    Robots(Vec<RobotIssue>),
+    /// Two robots start closer than the separation.
+    #[error("robots `{a}` and `{b}` start {distance_m:.2} m apart; starts must be at least {separation_m:.2} m apart (the separation robots keep, plus the planning grid's resolution)")]
+    SameStart {
+        /// One robot.
+        a: String,
+        /// The other.
+        b: String,
+        /// Their distance, metres.
+        distance_m: f32,
+        /// The separation, metres.
+        separation_m: f32,
+    },
+    /// Two robots end closer than the separation.
+    #[error("robots `{a}` and `{b}` end {distance_m:.2} m apart, closer than the {separation_m:.2} m two parked robots need; one must park elsewhere")]
+    SameGoal {
+        /// One robot.
+        a: String,
+        /// The other.
+        b: String,
+        /// Their distance, metres.
+        distance_m: f32,
+        /// The separation, metres.
+        separation_m: f32,
+    },
+    /// More robots than the orchard has places to stand.
+    #[error("{robots} robots, but this orchard's graph has room for {capacity} standing {separation_m:.2} m apart")]
+    TooManyRobots {
+        /// Robots asked for.
+        robots: usize,
+        /// Places.
+        capacity: usize,
+        /// The separation, metres.
+        separation_m: f32,
+    },
+    /// No priority order gave these robots a plan.
+    #[error("no conflict-free plan found for robots {} after {attempts} priority orders", names(.robots))]
+    NoPlan {
+        /// The robots left without a plan in the last order tried.
+        robots: Vec<String>,
+        /// Orders tried.
+        attempts: u32,
+    },
+}
+
+fn names(v: &[String]) -> String {
+    v.iter().map(|r| format!("`{r}`")).collect::<Vec<_>>().join(", ")
+}
+
+fn describe(v: &[RobotIssue]) -> String {
+    v.iter().map(|i| format!("robot `{}`: {}", i.robot, i.reason)).collect::<Vec<_>>().join("; ")
+}
+
+impl FleetError {
+    /// The robots the error is about.
+    #[must_use]
+    pub fn robots(&self) -> Vec<String> {
+        match self {
+            Self::Invalid(_) | Self::TooManyRobots { .. } => Vec::new(),
+            Self::Robots(v) => v.iter().map(|i| i.robot.clone()).collect(),
+            Self::SameStart { a, b, .. } | Self::SameGoal { a, b, .. } => vec![a.clone(), b.clone()],
+            Self::NoPlan { robots, .. } => robots.clone(),
+        }
+    }
+}
+
+/// A graph prepared for fleet planning: the cell grid and every edge's and
+/// node's cells. Build once per graph, plan any number of requests.
+#[derive(Debug, Clone)]
+pub struct FleetPlanner {
+    params: FleetParams,
+    separation: f32,
+    grid: CellGrid,
+    edge_sweeps: Vec<Sweep>,
+    node_cells: Vec<Vec<u32>>,
+    in_start: Vec<u32>,
+    in_edges: Vec<u32>,
+    capacity: usize,
+}
+
+impl FleetPlanner {
+    /// Prepares `router`'s graph.
+    ///
+    /// # Errors
+    /// [`FleetError::Invalid`] for parameters out of range.
+    pub fn new(router: &Router, params: FleetParams) -> Result<Self, FleetError> {
+        let g = router.graph();
+        let v = g.vehicle;
+        let separation = params.separation_m.unwrap_or(2.0 * v.pivot_radius_m() + DEFAULT_GAP_M);
+        if !(separation.is_finite() && (0.3..=50.0).contains(&separation)) {
+            return Err(FleetError::Invalid(format!("separation_m is {separation}, expected 0.3 to 50 metres")));
+        }
+        if !(params.cell_m.is_finite() && (0.1..=5.0).contains(&params.cell_m)) {
+            return Err(FleetError::Invalid(format!("cell_m is {}, expected 0.1 to 5 metres", params.cell_m)));
+        }
+        if !(params.horizon_s.is_finite() && params.horizon_s > 0.0) || params.max_attempts == 0 || params.max_states == 0 {
+            return Err(FleetError::Invalid("horizon_s, max_attempts and max_states must be positive".to_owned()));
+        }
+        let grid = CellGrid::new(g, params.cell_m, separation);
+        let edge_sweeps = g.edges.iter().map(|e| Sweep::of(&grid, &e.geometry, v.pivot_rate_rad_s, space::is_turn(e.class))).collect();
+        let node_cells = g.nodes.iter().map(|n| grid.disc_cells([n.pose.x, n.pose.y])).collect();
+        let n = g.nodes.len();
+        let mut in_start = vec![0u32; n + 1];
+        for e in &g.edges {
+            in_start[e.to as usize + 1] += 1;
+        }
+        for i in 0..n {
+            in_start[i + 1] += in_start[i];
+        }
+        let mut fill = in_start.clone();
+        let mut in_edges = vec![0u32; g.edges.len()];
+        for (i, e) in g.edges.iter().enumerate() {
+            let f = &mut fill[e.to as usize];
+            #[expect(clippy::cast_possible_truncation, reason = "edge counts fit u32")]
+            let idx = i as u32;
+            in_edges[*f as usize] = idx;
+            *f += 1;
+        }
+        // Places to stand: graph nodes thinned to one per spacing.
+        let separation_for_capacity = separation + space::SAMPLE_STEP_M + params.cell_m * std::f32::consts::SQRT_2;
+        let mut kept: Vec<[f32; 2]> = Vec::new();
+        let mut buckets: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+        let key = |p: [f32; 2]| {
+            #[expect(clippy::cast_possible_truncation, reason = "bucket indices of finite coordinates")]
+            let k = ((p[0] / separation_for_capacity).floor() as i64, (p[1] / separation_for_capacity).floor() as i64);
+            k
+        };
+        for nd in &g.nodes {
+            let p = [nd.pose.x, nd.pose.y];
+            let (kx, ky) = key(p);
+            let near = (kx - 1..=kx + 1).flat_map(|x| (ky - 1..=ky + 1).map(move |y| (x, y))).any(|k| {
+                buckets.get(&k).is_some_and(|v| v.iter().any(|&i| (kept[i][0] - p[0]).hypot(kept[i][1] - p[1]) < separation_for_capacity))
+            });
+            if !near {
+                buckets.entry((kx, ky)).or_default().push(kept.len());
+                kept.push(p);
+            }
+        }
+        Ok(Self { params, separation, grid, edge_sweeps, node_cells, in_start, in_edges, capacity: kept.len() })
+    }
+
+    /// The separation kept between robots, metres.
+    #[must_use]
+    pub fn separation_m(&self) -> f32 {
+        self.separation
+    }
+
+    /// Least distance between two robots' starts or final goals, metres:
+    /// the separation plus the reservation grid's resolution (a robot's
+    /// disc is rounded out to whole cells, and to the sampling step along
+    /// edges).
+    #[must_use]
+    pub fn min_spacing_m(&self) -> f32 {
+        self.separation + space::SAMPLE_STEP_M + self.params.cell_m * std::f32::consts::SQRT_2
+    }
+
+    /// How many robots the graph has room for, standing a separation apart.
+    #[must_use]
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Whether a robot may wait at node `n` (corridor ends, turn-around points).
+    fn wait_node(router: &Router, n: u32) -> bool {
+        matches!(router.graph().nodes[n as usize].kind, NodeKind::CorridorEnd | NodeKind::TurnAround)
+    }
+
+    /// Checks the request and turns each robot into legs.
+    fn prepare(&self, router: &Router, req: &FleetRequest) -> Result<Vec<Vec<Leg>>, FleetError> {
+        if req.robots.is_empty() {
+            return Err(FleetError::Invalid("no robots to plan for".to_owned()));
+        }
+        if req.robots.len() > MAX_ROBOTS {
+            return Err(FleetError::Invalid(format!("{} robots in one request; at most {MAX_ROBOTS}", req.robots.len())));
+        }
+        let mut seen = HashMap::new();
+        for r in &req.robots {
+            if seen.insert(r.id.as_str(), ()).is_some() {
+                return Err(FleetError::Invalid(format!("robot id `{}` appears twice", r.id)));
+            }
+        }
+        if req.robots.len() > self.capacity {
+            return Err(FleetError::TooManyRobots { robots: req.robots.len(), capacity: self.capacity, separation_m: self.min_spacing_m() });
+        }
+        let mut issues = Vec::new();
+        let mut legs_all = Vec::with_capacity(req.robots.len());
+        let mut finals = Vec::with_capacity(req.robots.len());
+        for r in &req.robots {
+            match self.legs_of(router, r) {
+                Ok((legs, last)) => {
+                    legs_all.push(legs);
+                    finals.push(last);
+                }
+                Err(reason) => {
+                    issues.push(RobotIssue { robot: r.id.clone(), reason });
+                    legs_all.push(Vec::new());
+                    finals.push(r.start);
+                }
+            }
+        }
+        if !issues.is_empty() {
+            return Err(FleetError::Robots(issues));
+        }
+        let sep = self.min_spacing_m() - 1e-3;
+        for i in 0..req.robots.len() {
+            for j in i + 1..req.robots.len() {
+                let (a, b) = (&req.robots[i], &req.robots[j]);
+                let d = (a.start.x - b.start.x).hypot(a.start.y - b.start.y);
+                if d < sep {
+                    return Err(FleetError::SameStart { a: a.id.clone(), b: b.id.clone(), distance_m: d, separation_m: self.min_spacing_m() });
+                }
+                let d = (finals[i].x - finals[j].x).hypot(finals[i].y - finals[j].y);
+                if d < sep {
+                    return Err(FleetError::SameGoal { a: a.id.clone(), b: b.id.clone(), distance_m: d, separation_m: self.min_spacing_m() });
+                }
+            }
+        }
+        Ok(legs_all)
+    }
+
+    /// A robot's legs and its final pose, or what is wrong with it.
+    fn legs_of(&self, router: &Router, r: &RobotSpec) -> Result<(Vec<Leg>, Pose), String> {
+        let g = router.graph();
+        if r.goals.is_empty() {
+            return Err("no goals".to_owned());
+        }
+        if r.goals.len() > MAX_GOALS {
+            return Err(format!("{} goals; at most {MAX_GOALS}", r.goals.len()));
+        }
+        let speed = r.speed_mps.unwrap_or(f32::INFINITY);
+        if !(speed > 0.05) {
+            return Err(format!("speed_mps is {speed}, expected more than 0.05 m/s"));
+        }
+        for (name, v) in [("earliest_start_s", r.earliest_start_s), ("dwell_s", r.dwell_s)] {
+            if !(v.is_finite() && v >= 0.0 && v < self.params.horizon_s) {
+                return Err(format!("{name} is {v}, expected 0 to {} seconds", self.params.horizon_s));
+            }
+        }
+        router.check_pose(End::Start, r.start).map_err(|e| e.to_string())?;
+        let mut legs = Vec::new();
+        let mut from = LegStart::Pose(r.start);
+        let mut last = r.start;
+        for (k, goal) in r.goals.iter().enumerate() {
+            let end = match *goal {
+                Goal::Pose(p) => {
+                    router.check_pose(End::Goal, p).map_err(|e| format!("goal {k}: {e}"))?;
+                    last = p;
+                    LegEnd::Pose(p)
+                }
+                Goal::Tree { tree_id, side } => {
+                    let nodes = router.access(tree_id, side).ok_or_else(|| format!("goal {k}: {}", RouteError::UnknownTree { tree_id, side }))?;
+                    last = g.nodes[nodes[0] as usize].pose;
+                    LegEnd::Nodes(nodes.to_vec())
+                }
+            };
+            let next = match &end {
+                LegEnd::Pose(p) => LegStart::Pose(*p),
+                LegEnd::Nodes(n) => LegStart::Node(n[0]),
+            };
+            legs.push(Leg { start: from, end, last: k + 1 == r.goals.len() });
+            from = next;
+        }
+        Ok((legs, last))
+    }
+
+    /// Plans every robot alone, ignoring the others: the lower bound, and
+    /// what independent routes would do (they conflict; see [`check`]).
+    ///
+    /// # Errors
+    /// As [`FleetPlanner::plan`], for bad requests and unreachable goals.
+    pub fn independent(&self, router: &Router, req: &FleetRequest) -> Result<Vec<RobotPlan>, FleetError> {
+        let legs = self.prepare(router, req)?;
+        let table = Table::new(self.grid.len());
+        let mut issues = Vec::new();
+        let mut out = Vec::new();
+        for (i, r) in req.robots.iter().enumerate() {
+            #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
+            let me = i as u32;
+            match Searcher::new(self, router, &table, me, r).plan(&legs[i]) {
+                Ok(p) => out.push(p.into_plan(r, 0.0)),
+                Err(reason) => issues.push(RobotIssue { robot: r.id.clone(), reason }),
+            }
+        }
+        if issues.is_empty() {
+            for p in &mut out {
+                p.independent_s = p.total_time_s;
+            }
+            Ok(out)
+        } else {
+            Err(FleetError::Robots(issues))
+        }
+    }
+
+    /// Plans the fleet.
+    ///
+    /// `router` must be the one this planner was built from.
+    ///
+    /// # Errors
+    /// [`FleetError`]: a malformed request, robots whose poses or goals are
+    /// wrong or unreachable, starts or final goals closer than the
+    /// separation, more robots than the graph holds, or robots no priority
+    /// order could plan.
+    pub fn plan(&self, router: &Router, req: &FleetRequest) -> Result<FleetPlan, FleetError> {
+        if router.graph().nodes.len() != self.node_cells.len() || router.graph().edges.len() != self.edge_sweeps.len() {
+            return Err(FleetError::Invalid("the fleet planner was prepared for another graph".to_owned()));
+        }
+        let indep = self.independent(router, req)?;
+        let legs = self.prepare(router, req)?;
+        let n = req.robots.len();
+        let mut base = Table::new(self.grid.len());
+        #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
+        let moving_id = |k: usize| (n + k) as u32;
+        for (k, m) in req.moving.iter().enumerate() {
+            self.reserve_moving(&mut base, m, moving_id(k))?;
+        }
+        let start_cells: Vec<Vec<u32>> = req.robots.iter().map(|r| self.grid.disc_cells([r.start.x, r.start.y])).collect();
+        let mut order = self.initial_order(req, &indep);
+        let mut attempts = 0;
+        loop {
+            attempts += 1;
+            let mut table = base.clone();
+            // Early orders let robots planned first drive through the start
+            // of one not yet planned once it could have left (it must then
+            // leave in time: its start's safe interval ends there); later
+            // orders keep every start held until its robot is planned.
+            let soft = attempts <= self.params.max_attempts.div_ceil(2);
+            for (i, cells) in start_cells.iter().enumerate() {
+                #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
+                let me = i as u32;
+                let until = if soft { self.vacated_by(router, &req.robots[i]) } else { f64::INFINITY };
+                for &c in cells {
+                    table.reserve(c, 0.0, until, me);
+                }
+            }
+            let mut plans: Vec<Option<RobotPlan>> = vec![None; n];
+            let mut failed = Vec::new();
+            for &i in &order {
+                let r = &req.robots[i];
+                #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
+                let me = i as u32;
+                match Searcher::new(self, router, &table, me, r).plan(&legs[i]) {
+                    Ok(found) => {
+                        table.release(start_cells[i].iter().copied(), me);
+                        found.reserve(&mut table, me, self);
+                        plans[i] = Some(found.into_plan(r, indep[i].total_time_s));
+                    }
+                    Err(_) => failed.push(i),
+                }
+            }
+            if failed.is_empty() {
+                let plans: Vec<RobotPlan> = plans.into_iter().flatten().collect();
+                return Ok(summarise(plans, req, attempts, order.iter().map(|&i| req.robots[i].id.clone()).collect()));
+            }
+            if attempts >= self.params.max_attempts {
+                return Err(FleetError::NoPlan { robots: failed.iter().map(|&i| req.robots[i].id.clone()).collect(), attempts });
+            }
+            // The failed robots go first, in their old relative order.
+            let mut next: Vec<usize> = failed.clone();
+            next.extend(order.iter().copied().filter(|i| !failed.contains(i)));
+            order = next;
+        }
+    }
+
+    /// When a robot that leaves its start within [`START_SLACK_S`] of its
+    /// earliest start has cleared its start cells (driving a separation
+    /// and two cells at aisle speed, plus a half turn of pivoting).
+    fn vacated_by(&self, router: &Router, r: &RobotSpec) -> f64 {
+        let v = router.graph().vehicle;
+        let speed = v.aisle_speed_mps.min(r.speed_mps.unwrap_or(f32::INFINITY));
+        let drive = (self.separation + 2.0 * self.params.cell_m) / speed + std::f32::consts::PI / v.pivot_rate_rad_s;
+        r.earliest_start_s + START_SLACK_S + f64::from(drive)
+    }
+
+    /// Reservations of a moving robot's path: every stretch between two of
+    /// its poses holds the cells swept, for the stretch's time span; it
+    /// stays at its last pose.
+    fn reserve_moving(&self, table: &mut Table, m: &MovingPlan, id: u32) -> Result<(), FleetError> {
+        if m.path.is_empty() {
+            return Err(FleetError::Invalid(format!("moving robot `{}` has an empty path", m.robot)));
+        }
+        for w in m.path.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            if !(a.t.is_finite() && b.t.is_finite() && b.t >= a.t) {
+                return Err(FleetError::Invalid(format!("moving robot `{}`: path times must be finite and not decrease", m.robot)));
+            }
+        }
+        if m.path.iter().any(|p| !p.pose().is_finite()) {
+            return Err(FleetError::Invalid(format!("moving robot `{}`: a path pose is not finite", m.robot)));
+        }
+        let mut span: HashMap<u32, (f64, f64)> = HashMap::new();
+        for w in m.path.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let d = (b.x - a.x).hypot(b.y - a.y);
+            #[expect(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "bounded steps")]
+            let steps = ((d / space::SAMPLE_STEP_M).ceil() as usize).clamp(1, 10_000);
+            span.clear();
+            for k in 0..=steps {
+                #[expect(clippy::cast_precision_loss, reason = "small counts")]
+                let f = k as f32 / steps as f32;
+                let t = a.t + f64::from(f) * (b.t - a.t);
+                self.grid.disc([a.x + f * (b.x - a.x), a.y + f * (b.y - a.y)], |c| {
+                    let e = span.entry(c).or_insert((t, t));
+                    e.1 = t;
+                });
+            }
+            for (&c, &(t0, t1)) in &span {
+                table.reserve(c, t0, t1, id);
+            }
+        }
+        let last = m.path[m.path.len() - 1];
+        for c in self.grid.disc_cells([last.x, last.y]) {
+            table.reserve(c, last.t, f64::INFINITY, id);
+        }
+        Ok(())
+    }
+
+    /// Robots whose start lies on another's independent path first (Kahn's
+    /// order on "must leave before"), then longer independent times first.
+    fn initial_order(&self, req: &FleetRequest, indep: &[RobotPlan]) -> Vec<usize> {
+        let n = req.robots.len();
+        let mut before: Vec<Vec<usize>> = vec![Vec::new(); n];
+        let mut indeg = vec![0usize; n];
+        for i in 0..n {
+            let s = req.robots[i].start;
+            for j in 0..n {
+                if i != j && indep[j].path.iter().any(|p| (p.x - s.x).hypot(p.y - s.y) < self.separation) {
+                    before[i].push(j);
+                    indeg[j] += 1;
+                }
+            }
+        }
+        let key = |i: usize| std::cmp::Reverse(ordered(indep[i].total_time_s));
+        let mut order = Vec::with_capacity(n);
+        let mut done = vec![false; n];
+        while order.len() < n {
+            let pick = (0..n).filter(|&i| !done[i] && indeg[i] == 0).min_by_key(|&i| key(i)).or_else(|| (0..n).filter(|&i| !done[i]).min_by_key(|&i| key(i)));
+            let Some(i) = pick else { break };
+            done[i] = true;
+            order.push(i);
+            for &j in &before[i] {
+                indeg[j] = indeg[j].saturating_sub(1);
+            }
+        }
+        order
+    }
+}
+
+/// A total order key for finite times.
+fn ordered(t: f64) -> i64 {
+    #[expect(clippy::cast_possible_truncation, reason = "times are bounded by the horizon")]
+    let k = (t * 1000.0) as i64;
+    k
+}
+
+fn summarise(plans: Vec<RobotPlan>, req: &FleetRequest, attempts: u32, order: Vec<String>) -> FleetPlan {
+    let makespan_s = plans.iter().map(|p| p.arrival_s).fold(0.0, f64::max);
+    let sum_of_times_s = plans.iter().map(|p| p.total_time_s).sum();
+    let total_wait_s = plans.iter().map(|p| p.wait_s).sum();
+    let lower_bound_makespan_s = plans.iter().zip(&req.robots).map(|(p, r)| r.earliest_start_s + p.independent_s).fold(0.0, f64::max);
+    let lower_bound_sum_s = plans.iter().map(|p| p.independent_s).sum();
+    FleetPlan { plans, makespan_s, sum_of_times_s, total_wait_s, lower_bound_makespan_s, lower_bound_sum_s, attempts, order }
+}
+
+#[cfg(test)]
+mod tests;

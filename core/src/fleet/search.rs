@@ -1,0 +1,610 @@
+//! One robot's search: SIPP over (wait place, safe interval) states, with
+//! macro steps that drive from one wait place to the next without stopping
+//! (see the module docs of [`super`]).
+
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashMap};
+
+use crate::graph::{Piece, Pose};
+use crate::route::{End, Join, Router, JOIN_RADIUS_M};
+
+use super::space::{self, Sweep, Table};
+use super::{FleetPlanner, RobotPlan, RobotSpec, TimedPose, Wait, TIME_MARGIN_S};
+
+/// Most edges in one macro step.
+const MAX_MACRO_EDGES: usize = 400;
+
+/// Where a leg starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum LegStart {
+    /// A free pose (the robot's start, or a pose goal reached before).
+    Pose(Pose),
+    /// A graph node (a tree goal reached before).
+    Node(u32),
+}
+
+/// Where a leg ends.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) enum LegEnd {
+    /// A free pose.
+    Pose(Pose),
+    /// Any of these nodes (a tree's access points on one side).
+    Nodes(Vec<u32>),
+}
+
+/// One goal of a robot.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct Leg {
+    pub(super) start: LegStart,
+    pub(super) end: LegEnd,
+    /// The robot parks at the end of the last leg.
+    pub(super) last: bool,
+}
+
+/// One motion of a macro step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Motion {
+    Edge(u32),
+    StartJoin(u32),
+    GoalJoin(u32),
+    Direct,
+}
+
+/// What a robot does, in time order.
+#[derive(Debug, Clone, PartialEq)]
+enum Event {
+    /// Standing at a pose (`until` may be infinite: parked).
+    Stand { pose: Pose, cells: Vec<u32>, from: f64, until: f64, wait: bool },
+    /// Driving `pieces` from `start`, leaving at `depart`.
+    Move { start: Pose, pieces: Vec<Piece>, sweep: SweepRef, depart: f64, speed: f32 },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum SweepRef {
+    Edge(u32),
+    Owned(Sweep),
+}
+
+/// A robot's plan before it is written out.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct Found {
+    events: Vec<Event>,
+    goal_arrivals: Vec<f64>,
+    goal_poses: Vec<Pose>,
+    rate: f32,
+    edge_sweeps_len: usize,
+}
+
+/// Per-leg context.
+struct Ctx {
+    start_place: u32,
+    start_pose: Pose,
+    start_cells: Vec<u32>,
+    goal_pose: Option<Pose>,
+    goal_cells: Vec<u32>,
+    goal_nodes: Vec<u32>,
+    start_joins: Vec<(Join, Sweep)>,
+    goal_joins: Vec<(Join, Sweep)>,
+    goal_join_at: HashMap<u32, Vec<u32>>,
+    direct: Option<(Vec<Piece>, Sweep)>,
+    h: Vec<f64>,
+    last: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct State {
+    place: u32,
+    iv: u32,
+    g: f64,
+    parent: u32,
+    depart: f64,
+    mac: u32,
+    terminal: bool,
+}
+
+/// One robot's searches against a reservation table.
+pub(super) struct Searcher<'a> {
+    fp: &'a FleetPlanner,
+    router: &'a Router,
+    table: &'a Table,
+    me: u32,
+    spec: &'a RobotSpec,
+    speed: f32,
+    n: u32,
+    busy: Vec<(f64, f64)>,
+    entries: Vec<(u32, f64, f64)>,
+    forbidden: Vec<(f64, f64)>,
+}
+
+impl<'a> Searcher<'a> {
+    pub(super) fn new(fp: &'a FleetPlanner, router: &'a Router, table: &'a Table, me: u32, spec: &'a RobotSpec) -> Self {
+        #[expect(clippy::cast_possible_truncation, reason = "node counts fit u32")]
+        let n = router.graph().nodes.len() as u32;
+        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new(), entries: Vec::new(), forbidden: Vec::new() }
+    }
+
+    fn s_place(&self) -> u32 {
+        self.n
+    }
+
+    fn g_place(&self) -> u32 {
+        self.n + 1
+    }
+
+    fn edge_speed(&self, e: u32) -> f32 {
+        self.router.graph().edges[e as usize].speed_mps.min(self.speed)
+    }
+
+    fn join_speed(&self) -> f32 {
+        self.router.graph().vehicle.aisle_speed_mps.min(self.speed)
+    }
+
+    /// Plans all legs in turn.
+    pub(super) fn plan(&mut self, legs: &[Leg]) -> Result<Found, String> {
+        let mut events = Vec::new();
+        let mut arrivals = Vec::new();
+        let mut poses = Vec::new();
+        let mut t = self.spec.earliest_start_s;
+        let mut from = 0.0;
+        for (k, leg) in legs.iter().enumerate() {
+            let ctx = self.context(leg)?;
+            let (mut evs, arrival, pose) = self.search(&ctx, from, t).map_err(|e| format!("goal {k}: {e}"))?;
+            events.append(&mut evs);
+            arrivals.push(arrival);
+            poses.push(pose);
+            from = arrival + if leg.last { 0.0 } else { self.spec.dwell_s };
+            t = from;
+        }
+        Ok(Found { events, goal_arrivals: arrivals, goal_poses: poses, rate: self.router.graph().vehicle.pivot_rate_rad_s, edge_sweeps_len: self.fp.edge_sweeps.len() })
+    }
+
+    fn context(&self, leg: &Leg) -> Result<Ctx, String> {
+        let g = self.router.graph();
+        let grid = &self.fp.grid;
+        let rate = g.vehicle.pivot_rate_rad_s;
+        let mut pts = Vec::new();
+        let (start_place, start_pose, start_cells, start_joins) = match leg.start {
+            LegStart::Pose(p) => {
+                let mut joins = Vec::new();
+                self.router.joins(p, End::Start, &mut pts, &mut joins);
+                let joins = joins.into_iter().map(|j| {
+                    let sw = Sweep::of(grid, &j.pieces, rate, space::turns(&j.pieces));
+                    (j, sw)
+                }).collect();
+                (self.s_place(), p, grid.disc_cells([p.x, p.y]), joins)
+            }
+            LegStart::Node(n) => (n, g.nodes[n as usize].pose, self.fp.node_cells[n as usize].clone(), Vec::new()),
+        };
+        let (goal_pose, goal_cells, goal_nodes, goal_joins, direct) = match &leg.end {
+            LegEnd::Pose(p) => {
+                let mut joins = Vec::new();
+                self.router.joins(*p, End::Goal, &mut pts, &mut joins);
+                let joins: Vec<(Join, Sweep)> = joins.into_iter().map(|j| {
+                    let sw = Sweep::of(grid, &j.pieces, rate, space::turns(&j.pieces));
+                    (j, sw)
+                }).collect();
+                let direct = match leg.start {
+                    LegStart::Pose(s) if (p.x - s.x).hypot(p.y - s.y) <= JOIN_RADIUS_M => self.router.join(s, *p, &mut pts).filter(|(pieces, _)| {
+                        let (sn, c) = s.heading.sin_cos();
+                        (p.x - s.x) * c + (p.y - s.y) * sn > 0.0 || pieces.is_empty()
+                    }).map(|(pieces, _)| {
+                        let sw = Sweep::of(grid, &pieces, rate, space::turns(&pieces));
+                        (pieces, sw)
+                    }),
+                    _ => None,
+                };
+                (Some(*p), grid.disc_cells([p.x, p.y]), Vec::new(), joins, direct)
+            }
+            LegEnd::Nodes(n) => (None, Vec::new(), n.clone(), Vec::new(), None),
+        };
+        if matches!(leg.start, LegStart::Pose(_)) && start_joins.is_empty() && direct.is_none() {
+            return Err(format!("no drivable connection from ({:.2}, {:.2}) to the graph", start_pose.x, start_pose.y));
+        }
+        if goal_pose.is_some() && goal_joins.is_empty() && direct.is_none() {
+            return Err("no drivable connection from the graph to the goal pose".to_owned());
+        }
+        let mut goal_join_at: HashMap<u32, Vec<u32>> = HashMap::new();
+        for (k, (j, _)) in goal_joins.iter().enumerate() {
+            #[expect(clippy::cast_possible_truncation, reason = "few joins")]
+            goal_join_at.entry(j.node).or_default().push(k as u32);
+        }
+        let mut ctx = Ctx { start_place, start_pose, start_cells, goal_pose, goal_cells, goal_nodes, start_joins, goal_joins, goal_join_at, direct, h: Vec::new(), last: leg.last };
+        ctx.h = self.heuristic(&ctx);
+        Ok(ctx)
+    }
+
+    /// Exact time from every node to the goal, alone on the graph.
+    fn heuristic(&self, ctx: &Ctx) -> Vec<f64> {
+        let g = self.router.graph();
+        let mut h = vec![f64::INFINITY; g.nodes.len()];
+        let mut heap = BinaryHeap::new();
+        for &n in &ctx.goal_nodes {
+            h[n as usize] = 0.0;
+            heap.push(Reverse((super::ordered(0.0), n)));
+        }
+        for (j, sw) in &ctx.goal_joins {
+            let c = sw.duration(self.join_speed());
+            if c < h[j.node as usize] {
+                h[j.node as usize] = c;
+                heap.push(Reverse((super::ordered(c), j.node)));
+            }
+        }
+        while let Some(Reverse((_, u))) = heap.pop() {
+            let hu = h[u as usize];
+            let ui = u as usize;
+            for &e in &self.fp.in_edges[self.fp.in_start[ui] as usize..self.fp.in_start[ui + 1] as usize] {
+                let edge = &g.edges[e as usize];
+                let c = hu + self.fp.edge_sweeps[e as usize].duration(self.edge_speed(e));
+                if c < h[edge.from as usize] - 1e-9 {
+                    h[edge.from as usize] = c;
+                    heap.push(Reverse((super::ordered(c), edge.from)));
+                }
+            }
+        }
+        h
+    }
+
+    fn place_cells<'c>(&'c self, ctx: &'c Ctx, place: u32) -> &'c [u32] {
+        if place == ctx.start_place {
+            &ctx.start_cells
+        } else if place == self.g_place() {
+            &ctx.goal_cells
+        } else {
+            &self.fp.node_cells[place as usize]
+        }
+    }
+
+    fn place_pose(&self, ctx: &Ctx, place: u32) -> Pose {
+        if place == ctx.start_place {
+            ctx.start_pose
+        } else if place == self.g_place() {
+            ctx.goal_pose.unwrap_or(ctx.start_pose)
+        } else {
+            self.router.graph().nodes[place as usize].pose
+        }
+    }
+
+    fn wait_ok(&self, ctx: &Ctx, place: u32) -> bool {
+        place == ctx.start_place || (place < self.n && FleetPlanner::wait_node(self.router, place))
+    }
+
+    fn h_of(&self, ctx: &Ctx, place: u32) -> f64 {
+        if place == self.g_place() {
+            0.0
+        } else if place < self.n {
+            ctx.h[place as usize]
+        } else {
+            0.0
+        }
+    }
+
+    /// The motion's sweep, speed, and end place.
+    fn motion<'c>(&'c self, ctx: &'c Ctx, m: Motion) -> (&'c Sweep, f32, u32) {
+        let g = self.router.graph();
+        match m {
+            Motion::Edge(e) => (&self.fp.edge_sweeps[e as usize], self.edge_speed(e), g.edges[e as usize].to),
+            Motion::StartJoin(k) => {
+                let (j, sw) = &ctx.start_joins[k as usize];
+                (sw, self.join_speed(), j.node)
+            }
+            Motion::GoalJoin(k) => (&ctx.goal_joins[k as usize].1, self.join_speed(), self.g_place()),
+            Motion::Direct => (ctx.direct.as_ref().map(|d| &d.1).unwrap_or(&ctx.goal_joins[0].1), self.join_speed(), self.g_place()),
+        }
+    }
+
+    /// Motions leaving `x` (a place or a node passed through).
+    fn motions_from(&self, ctx: &Ctx, x: u32, out: &mut Vec<Motion>) {
+        out.clear();
+        if x == self.s_place() && ctx.start_place == x {
+            #[expect(clippy::cast_possible_truncation, reason = "few joins")]
+            out.extend((0..ctx.start_joins.len()).map(|k| Motion::StartJoin(k as u32)));
+            if ctx.direct.is_some() {
+                out.push(Motion::Direct);
+            }
+            return;
+        }
+        if x >= self.n {
+            return;
+        }
+        out.extend(self.router.out_edges(x).iter().map(|&e| Motion::Edge(e)));
+        if let Some(ks) = ctx.goal_join_at.get(&x) {
+            out.extend(ks.iter().map(|&k| Motion::GoalJoin(k)));
+        }
+    }
+
+    fn is_goal(&self, ctx: &Ctx, x: u32) -> bool {
+        x == self.g_place() || ctx.goal_nodes.contains(&x)
+    }
+
+    /// Free intervals of a place's cells.
+    fn intervals(&mut self, ctx: &Ctx, place: u32, cache: &mut HashMap<u32, Vec<(f64, f64)>>) -> Vec<(f64, f64)> {
+        if let Some(v) = cache.get(&place) {
+            return v.clone();
+        }
+        let cells = self.place_cells(ctx, place).to_vec();
+        let mut busy = std::mem::take(&mut self.busy);
+        let v = self.table.free_intervals(&cells, self.me, TIME_MARGIN_S, &mut busy);
+        self.busy = busy;
+        cache.insert(place, v.clone());
+        v
+    }
+
+    /// Earliest departure in `[t, latest]` for which the macro `motions`
+    /// (ending, if `park` is given, by standing at `dest` for that long)
+    /// meets no other robot. Returns it and the macro's duration.
+    fn earliest(&mut self, ctx: &Ctx, motions: &[Motion], park: Option<(u32, f64)>, t: f64, latest: f64) -> Option<(f64, f64)> {
+        let mut entries = std::mem::take(&mut self.entries);
+        entries.clear();
+        let mut tau = 0.0;
+        for &m in motions {
+            let (sw, v, _) = self.motion(ctx, m);
+            entries.extend(sw.offsets(v).map(|(c, a, b)| (c, tau + a, tau + b)));
+            tau += sw.duration(v);
+        }
+        if let Some((dest, stay)) = park {
+            entries.extend(self.place_cells(ctx, dest).iter().map(|&c| (c, tau, tau + stay)));
+        }
+        let mut forbidden = std::mem::take(&mut self.forbidden);
+        forbidden.clear();
+        for &(c, a, b) in &entries {
+            for h in self.table.holds(c, self.me) {
+                let (lo, hi) = (h.t0 - b - TIME_MARGIN_S, h.t1 - a + TIME_MARGIN_S);
+                if hi > t && lo <= latest {
+                    forbidden.push((lo, hi));
+                }
+            }
+        }
+        forbidden.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let mut cand = t;
+        for &(lo, hi) in &forbidden {
+            if lo >= cand {
+                break;
+            }
+            if hi > cand {
+                cand = hi;
+            }
+        }
+        self.entries = entries;
+        self.forbidden = forbidden;
+        (cand <= latest && cand.is_finite()).then_some((cand, tau))
+    }
+
+    /// SIPP from the leg's start (standing there since `since`, free to
+    /// leave from `t`) to its end. Returns the events and the arrival.
+    #[expect(clippy::too_many_lines, reason = "one search loop, read top to bottom")]
+    fn search(&mut self, ctx: &Ctx, since: f64, t: f64) -> Result<(Vec<Event>, f64, Pose), String> {
+        let horizon = self.fp.params.horizon_s;
+        let mut cache: HashMap<u32, Vec<(f64, f64)>> = HashMap::new();
+        let start_iv = self.intervals(ctx, ctx.start_place, &mut cache);
+        let Some(iv0) = start_iv.iter().position(|&(lo, hi)| lo <= since + 1e-9 && hi >= t) else {
+            return Err("another robot holds the start at that time".to_owned());
+        };
+        let mut states: Vec<State> = Vec::new();
+        let mut macros: Vec<Vec<Motion>> = Vec::new();
+        let mut best: HashMap<(u32, u32), f64> = HashMap::new();
+        let mut open: BinaryHeap<Reverse<(i64, u32)>> = BinaryHeap::new();
+        #[expect(clippy::cast_possible_truncation, reason = "bounded by max_states")]
+        let push = |states: &mut Vec<State>, open: &mut BinaryHeap<Reverse<(i64, u32)>>, s: State, h: f64| {
+            open.push(Reverse((super::ordered(s.g + h), states.len() as u32)));
+            states.push(s);
+        };
+        push(&mut states, &mut open, State { place: ctx.start_place, iv: iv0 as u32, g: t, parent: u32::MAX, depart: 0.0, mac: u32::MAX, terminal: false }, 0.0);
+        let mut found = None;
+        let mut stack: Vec<(u32, usize)> = Vec::new();
+        let mut path: Vec<Motion> = Vec::new();
+        let mut outs: Vec<Vec<Motion>> = Vec::new();
+        let mut emits: Vec<(Vec<Motion>, u32, bool)> = Vec::new();
+        while let Some(Reverse((_, si))) = open.pop() {
+            let s = states[si as usize];
+            if s.terminal {
+                found = Some(si);
+                break;
+            }
+            if best.get(&(s.place, s.iv)).is_some_and(|&g| g < s.g - 1e-9) {
+                continue;
+            }
+            if states.len() > self.fp.params.max_states {
+                return Err(format!("search gave up after {} states", self.fp.params.max_states));
+            }
+            let ivs = self.intervals(ctx, s.place, &mut cache);
+            let hi = ivs.get(s.iv as usize).map_or(s.g, |iv| iv.1);
+            let latest = if self.wait_ok(ctx, s.place) { hi.min(horizon) } else { s.g };
+            // Macros: depth-first through places where the robot may not stop.
+            emits.clear();
+            path.clear();
+            stack.clear();
+            outs.clear();
+            outs.push(Vec::new());
+            self.motions_from(ctx, s.place, &mut outs[0]);
+            stack.push((s.place, 0));
+            while let Some(depth) = stack.len().checked_sub(1) {
+                let k = stack[depth].1;
+                if k >= outs[depth].len() {
+                    stack.pop();
+                    path.pop();
+                    continue;
+                }
+                let m = outs[depth][k];
+                stack[depth].1 += 1;
+                let (_, _, x) = self.motion(ctx, m);
+                if x < self.n && !ctx.h[x as usize].is_finite() {
+                    continue;
+                }
+                path.push(m);
+                let goal = self.is_goal(ctx, x);
+                if goal {
+                    emits.push((path.clone(), x, true));
+                }
+                let stop = x >= self.n || self.wait_ok(ctx, x);
+                if stop && x < self.n {
+                    emits.push((path.clone(), x, false));
+                }
+                if stop || path.len() >= MAX_MACRO_EDGES {
+                    path.pop();
+                    continue;
+                }
+                if outs.len() <= depth + 1 {
+                    outs.push(Vec::new());
+                }
+                let mut next = std::mem::take(&mut outs[depth + 1]);
+                self.motions_from(ctx, x, &mut next);
+                outs[depth + 1] = next;
+                stack.push((x, 0));
+            }
+            let emitted = std::mem::take(&mut emits);
+            for (motions, dest, terminal) in &emitted {
+                let (dest, terminal) = (*dest, *terminal);
+                if terminal {
+                    let stay = if ctx.last { f64::INFINITY } else { self.spec.dwell_s };
+                    if let Some((td, dur)) = self.earliest(ctx, motions, Some((dest, stay)), s.g, latest) {
+                        #[expect(clippy::cast_possible_truncation, reason = "bounded by max_states")]
+                        let mac = macros.len() as u32;
+                        macros.push(motions.clone());
+                        push(&mut states, &mut open, State { place: dest, iv: u32::MAX, g: td + dur, parent: si, depart: td, mac, terminal: true }, 0.0);
+                    }
+                    continue;
+                }
+                let dest_ivs = self.intervals(ctx, dest, &mut cache);
+                let mut tmin = s.g;
+                while tmin <= latest {
+                    let Some((td, dur)) = self.earliest(ctx, motions, None, tmin, latest) else { break };
+                    let arrive = td + dur;
+                    let Some(j) = dest_ivs.iter().position(|&(lo, hi)| lo <= arrive + 1e-6 && arrive < hi) else { break };
+                    #[expect(clippy::cast_possible_truncation, reason = "interval counts are small")]
+                    let key = (dest, j as u32);
+                    if best.get(&key).is_none_or(|&g| arrive < g - 1e-9) {
+                        best.insert(key, arrive);
+                        #[expect(clippy::cast_possible_truncation, reason = "bounded by max_states")]
+                        let mac = macros.len() as u32;
+                        macros.push(motions.clone());
+                        let h = self.h_of(ctx, dest);
+                        push(&mut states, &mut open, State { place: dest, iv: key.1, g: arrive, parent: si, depart: td, mac, terminal: false }, h);
+                    }
+                    if !self.wait_ok(ctx, s.place) || !dest_ivs[j].1.is_finite() {
+                        break;
+                    }
+                    tmin = dest_ivs[j].1 - dur + 1e-6;
+                }
+            }
+            emits = emitted;
+        }
+        let Some(goal) = found else {
+            return Err("no conflict-free way to the goal".to_owned());
+        };
+        Ok(self.events(ctx, &states, &macros, goal, since, t))
+    }
+
+    /// Turns the state chain ending at `goal` into events.
+    fn events(&self, ctx: &Ctx, states: &[State], macros: &[Vec<Motion>], goal: u32, since: f64, t: f64) -> (Vec<Event>, f64, Pose) {
+        let mut chain = Vec::new();
+        let mut i = goal;
+        while i != u32::MAX {
+            chain.push(i);
+            i = states[i as usize].parent;
+        }
+        chain.reverse();
+        let g = self.router.graph();
+        let mut events = Vec::new();
+        let mut at = ctx.start_place;
+        let mut arrived = since;
+        let mut free_from = t;
+        for &si in &chain[1..] {
+            let s = states[si as usize];
+            let pose = self.place_pose(ctx, at);
+            let cells = self.place_cells(ctx, at).to_vec();
+            if free_from > arrived + 1e-9 {
+                events.push(Event::Stand { pose, cells: cells.clone(), from: arrived, until: free_from, wait: false });
+            }
+            if s.depart > free_from + 1e-9 {
+                events.push(Event::Stand { pose, cells, from: free_from, until: s.depart, wait: true });
+            }
+            let mut depart = s.depart;
+            let mut from_pose = pose;
+            for &m in &macros[s.mac as usize] {
+                let (sw, v, to) = self.motion(ctx, m);
+                let (pieces, sweep) = match m {
+                    Motion::Edge(e) => (g.edges[e as usize].geometry.clone(), SweepRef::Edge(e)),
+                    Motion::StartJoin(k) => (ctx.start_joins[k as usize].0.pieces.clone(), SweepRef::Owned(sw.clone())),
+                    Motion::GoalJoin(k) => (ctx.goal_joins[k as usize].0.pieces.clone(), SweepRef::Owned(sw.clone())),
+                    Motion::Direct => (ctx.direct.as_ref().map(|d| d.0.clone()).unwrap_or_default(), SweepRef::Owned(sw.clone())),
+                };
+                events.push(Event::Move { start: from_pose, pieces, sweep, depart, speed: v });
+                depart += sw.duration(v);
+                from_pose = self.place_pose(ctx, to);
+            }
+            at = s.place;
+            arrived = s.g;
+            free_from = s.g;
+        }
+        let stay = if ctx.last { f64::INFINITY } else { arrived + self.spec.dwell_s };
+        let end = self.place_pose(ctx, at);
+        events.push(Event::Stand { pose: end, cells: self.place_cells(ctx, at).to_vec(), from: arrived, until: stay, wait: false });
+        (events, arrived, end)
+    }
+}
+
+impl Found {
+    /// Writes the plan into the reservation table.
+    pub(super) fn reserve(&self, table: &mut Table, me: u32, planner: &FleetPlanner) {
+        debug_assert_eq!(self.edge_sweeps_len, planner.edge_sweeps.len());
+        for ev in &self.events {
+            match ev {
+                Event::Stand { cells, from, until, .. } => {
+                    for &c in cells {
+                        table.reserve(c, *from, *until, me);
+                    }
+                }
+                Event::Move { sweep, depart, speed, .. } => {
+                    let sw = match sweep {
+                        SweepRef::Edge(e) => &planner.edge_sweeps[*e as usize],
+                        SweepRef::Owned(s) => s,
+                    };
+                    for (c, a, b) in sw.offsets(*speed) {
+                        table.reserve(c, depart + a, depart + b, me);
+                    }
+                }
+            }
+        }
+    }
+
+    /// The plan as the caller sees it.
+    pub(super) fn into_plan(self, spec: &RobotSpec, independent_s: f64) -> RobotPlan {
+        let mut path = vec![TimedPose::new(spec.start.x, spec.start.y, spec.start.heading, 0.0)];
+        let mut waits = Vec::new();
+        let mut length_m = 0.0;
+        for ev in &self.events {
+            match ev {
+                Event::Stand { pose, from, until, wait, .. } => {
+                    if until.is_finite() && until > from {
+                        let last = path.last().copied();
+                        if last.is_none_or(|l| l.t < *from - 1e-9) {
+                            path.push(TimedPose::new(pose.x, pose.y, pose.heading, *from));
+                        }
+                        path.push(TimedPose::new(pose.x, pose.y, pose.heading, *until));
+                    }
+                    if *wait {
+                        waits.push(Wait { pose: *pose, from_s: *from, until_s: *until });
+                    }
+                }
+                Event::Move { start, pieces, depart, speed, .. } => {
+                    space::timed_samples(*start, pieces, *depart, *speed, self.rate, &mut path);
+                    length_m += pieces.iter().map(Piece::length).sum::<f32>();
+                }
+            }
+        }
+        let arrival_s = self.goal_arrivals.last().copied().unwrap_or(0.0);
+        let wait_s = waits.iter().map(|w| w.until_s - w.from_s).sum();
+        RobotPlan {
+            robot: spec.id.clone(),
+            path,
+            waits,
+            goal_arrivals_s: self.goal_arrivals,
+            arrival_s,
+            total_time_s: arrival_s - spec.earliest_start_s,
+            wait_s,
+            length_m,
+            independent_s,
+            rests: std::iter::once(spec.start).chain(self.goal_poses.iter().copied()).collect(),
+        }
+    }
+}

@@ -1,0 +1,312 @@
+//! Space for the fleet planner: a uniform cell grid over the graph, the
+//! cells each edge sweeps (with when, along the edge, it enters and leaves
+//! each one), and the reservation table of who holds which cell when.
+//!
+//! A robot is a disc of radius `separation / 2`; two robots whose discs
+//! touch no common cell at the same time are at least `separation` apart.
+//! Cells deep inside a tree row are dropped: nobody drives there, and two
+//! robots on either side of a row are not in each other's way.
+
+use crate::graph::{dubins::wrap, EdgeClass, NavGraph, Piece, Pose};
+use crate::rows::seg_dist;
+
+/// Sampling step along an edge when its cells are collected, metres.
+pub(super) const SAMPLE_STEP_M: f32 = 0.1;
+
+/// The cell grid over the graph's bounds.
+#[derive(Debug, Clone)]
+pub(super) struct CellGrid {
+    lo: [f32; 2],
+    cell: f32,
+    dims: [usize; 2],
+    /// Cells deep inside a tree row.
+    blocked: Vec<bool>,
+    /// Disc radius of a robot (half the separation), grown by half a sample step.
+    radius: f32,
+}
+
+impl CellGrid {
+    pub(super) fn new(graph: &NavGraph, cell: f32, separation: f32) -> Self {
+        let b = graph.bounds;
+        let pad = separation + 1.0;
+        let lo = [b[0] - pad, b[1] - pad];
+        #[expect(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "finite bounds, capped")]
+        let dims = [(((b[2] - b[0] + 2.0 * pad) / cell).ceil() as usize).clamp(1, 8192), (((b[3] - b[1] + 2.0 * pad) / cell).ceil() as usize).clamp(1, 8192)];
+        let mut g = Self { lo, cell, dims, blocked: vec![false; dims[0] * dims[1]], radius: 0.5 * separation + 0.5 * SAMPLE_STEP_M };
+        let half_diag = cell * std::f32::consts::FRAC_1_SQRT_2;
+        for row in &graph.rows {
+            let segs: Vec<([f32; 2], [f32; 2])> = match row.polyline.as_slice() {
+                [a] => vec![(*a, *a)],
+                pl => pl.windows(2).map(|w| (w[0], w[1])).collect(),
+            };
+            let keep = row.half_width_m - half_diag;
+            if keep <= 0.0 {
+                continue;
+            }
+            for (a, bb) in segs {
+                let (x0, y0) = g.cell_of(a[0].min(bb[0]) - row.half_width_m, a[1].min(bb[1]) - row.half_width_m);
+                let (x1, y1) = g.cell_of(a[0].max(bb[0]) + row.half_width_m, a[1].max(bb[1]) + row.half_width_m);
+                for cy in y0..=y1 {
+                    for cx in x0..=x1 {
+                        if seg_dist(g.centre(cx, cy), a, bb) < keep {
+                            g.blocked[cy * dims[0] + cx] = true;
+                        }
+                    }
+                }
+            }
+        }
+        g
+    }
+
+    pub(super) fn len(&self) -> usize {
+        self.dims[0] * self.dims[1]
+    }
+
+    fn cell_of(&self, x: f32, y: f32) -> (usize, usize) {
+        let f = |v: f32, o: f32, n: usize| {
+            let c = ((v - o) / self.cell).floor();
+            #[expect(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "clamped to the grid")]
+            let c = if c.is_finite() { c.max(0.0) as usize } else { 0 };
+            c.min(n - 1)
+        };
+        (f(x, self.lo[0], self.dims[0]), f(y, self.lo[1], self.dims[1]))
+    }
+
+    #[expect(clippy::cast_precision_loss, reason = "grid indices are small")]
+    fn centre(&self, cx: usize, cy: usize) -> [f32; 2] {
+        [self.lo[0] + (cx as f32 + 0.5) * self.cell, self.lo[1] + (cy as f32 + 0.5) * self.cell]
+    }
+
+    /// Calls `f` with every free cell a robot centred at `p` touches.
+    pub(super) fn disc(&self, p: [f32; 2], mut f: impl FnMut(u32)) {
+        let r = self.radius;
+        let (x0, y0) = self.cell_of(p[0] - r, p[1] - r);
+        let (x1, y1) = self.cell_of(p[0] + r, p[1] + r);
+        let h = 0.5 * self.cell;
+        for cy in y0..=y1 {
+            for cx in x0..=x1 {
+                let c = self.centre(cx, cy);
+                let dx = ((p[0] - c[0]).abs() - h).max(0.0);
+                let dy = ((p[1] - c[1]).abs() - h).max(0.0);
+                let i = cy * self.dims[0] + cx;
+                if dx * dx + dy * dy <= r * r && !self.blocked[i] {
+                    #[expect(clippy::cast_possible_truncation, reason = "grids are capped at 8192 x 8192")]
+                    f(i as u32);
+                }
+            }
+        }
+    }
+
+    /// Cells of a robot standing at `p`.
+    pub(super) fn disc_cells(&self, p: [f32; 2]) -> Vec<u32> {
+        let mut v = Vec::new();
+        self.disc(p, |c| v.push(c));
+        v
+    }
+}
+
+/// Where along a motion a cell is entered and left: distance driven (m)
+/// and pivot time spent (s) so far, so times follow for any speed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Span {
+    pub(super) cell: u32,
+    pub(super) s_in: f32,
+    pub(super) p_in: f32,
+    pub(super) s_out: f32,
+    pub(super) p_out: f32,
+}
+
+/// The cells a motion sweeps, and how long it takes.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(super) struct Sweep {
+    pub(super) spans: Vec<Span>,
+    /// Length driven, metres.
+    pub(super) length_m: f32,
+    /// Time spent pivoting, seconds.
+    pub(super) pivot_s: f32,
+    /// The motion is a turn: it holds all its cells for its whole duration.
+    pub(super) hold: bool,
+}
+
+impl Sweep {
+    /// Collects the cells of `pieces` (driven from `start`).
+    pub(super) fn of(grid: &CellGrid, pieces: &[Piece], pivot_rate: f32, hold: bool) -> Self {
+        let mut idx: std::collections::HashMap<u32, usize> = std::collections::HashMap::new();
+        let mut spans: Vec<Span> = Vec::new();
+        let mut visit = |p: [f32; 2], s: f32, pv: f32| {
+            grid.disc(p, |c| match idx.get(&c) {
+                Some(&k) => {
+                    spans[k].s_out = s;
+                    spans[k].p_out = pv;
+                }
+                None => {
+                    idx.insert(c, spans.len());
+                    spans.push(Span { cell: c, s_in: s, p_in: pv, s_out: s, p_out: pv });
+                }
+            });
+        };
+        let (mut s, mut pv) = (0.0f32, 0.0f32);
+        let mut pts = Vec::new();
+        for piece in pieces {
+            match *piece {
+                Piece::Pivot { at, from_heading, to_heading } => {
+                    visit(at, s, pv);
+                    pv += wrap(to_heading - from_heading).abs() / pivot_rate;
+                    visit(at, s, pv);
+                }
+                _ => {
+                    pts.clear();
+                    piece.sample(SAMPLE_STEP_M, &mut pts);
+                    let l = piece.length();
+                    #[expect(clippy::cast_precision_loss, reason = "short pieces")]
+                    let n = (pts.len().max(2) - 1) as f32;
+                    for (k, &p) in pts.iter().enumerate() {
+                        #[expect(clippy::cast_precision_loss, reason = "short pieces")]
+                        visit(p, s + l * k as f32 / n, pv);
+                    }
+                    s += l;
+                }
+            }
+        }
+        Self { spans, length_m: s, pivot_s: pv, hold }
+    }
+
+    /// Duration at driving speed `v`, seconds.
+    pub(super) fn duration(&self, v: f32) -> f64 {
+        f64::from(self.length_m / v + self.pivot_s)
+    }
+
+    /// Offsets `(cell, enter, leave)` from the start of the motion at speed `v`.
+    pub(super) fn offsets(&self, v: f32) -> impl Iterator<Item = (u32, f64, f64)> + '_ {
+        let total = self.duration(v);
+        self.spans.iter().map(move |sp| {
+            if self.hold {
+                (sp.cell, 0.0, total)
+            } else {
+                (sp.cell, f64::from(sp.s_in / v + sp.p_in), f64::from(sp.s_out / v + sp.p_out))
+            }
+        })
+    }
+}
+
+/// Whether an edge class is a turn (held whole).
+pub(super) fn is_turn(class: EdgeClass) -> bool {
+    class == EdgeClass::Turn
+}
+
+/// Whether a join's pieces turn (any arc or pivot).
+pub(super) fn turns(pieces: &[Piece]) -> bool {
+    pieces.iter().any(|p| !matches!(p, Piece::Line { .. }))
+}
+
+/// One reservation of a cell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Hold {
+    pub(super) t0: f64,
+    pub(super) t1: f64,
+    pub(super) robot: u32,
+}
+
+/// Who holds which cell when.
+#[derive(Debug, Clone)]
+pub(super) struct Table {
+    cells: Vec<Vec<Hold>>,
+}
+
+impl Table {
+    pub(super) fn new(n: usize) -> Self {
+        Self { cells: vec![Vec::new(); n] }
+    }
+
+    pub(super) fn reserve(&mut self, cell: u32, t0: f64, t1: f64, robot: u32) {
+        self.cells[cell as usize].push(Hold { t0, t1, robot });
+    }
+
+    /// Holds on `cell` by robots other than `me`.
+    pub(super) fn holds(&self, cell: u32, me: u32) -> impl Iterator<Item = &Hold> + '_ {
+        self.cells[cell as usize].iter().filter(move |h| h.robot != me)
+    }
+
+    /// Drops every hold of `robot` on `cells`.
+    pub(super) fn release(&mut self, cells: impl IntoIterator<Item = u32>, robot: u32) {
+        for c in cells {
+            self.cells[c as usize].retain(|h| h.robot != robot);
+        }
+    }
+
+    /// Free intervals of a set of cells (for robot `me`), in time order.
+    pub(super) fn free_intervals(&self, cells: &[u32], me: u32, margin: f64, busy: &mut Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+        busy.clear();
+        for &c in cells {
+            busy.extend(self.holds(c, me).map(|h| (h.t0 - margin, h.t1 + margin)));
+        }
+        busy.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut free = Vec::new();
+        let mut t = f64::NEG_INFINITY;
+        for &(a, b) in busy.iter() {
+            if a > t {
+                free.push((t.max(0.0), a));
+            }
+            t = t.max(b);
+        }
+        if t < f64::INFINITY {
+            free.push((t.max(0.0), f64::INFINITY));
+        }
+        free.retain(|(a, b)| b > a);
+        free
+    }
+}
+
+/// Heading from `a` to `b`, or `fallback` when they coincide.
+pub(super) fn heading_between(a: [f32; 2], b: [f32; 2], fallback: f32) -> f32 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    if dx.hypot(dy) > 1e-4 { dy.atan2(dx) } else { fallback }
+}
+
+/// Samples `pieces` driven from `start` into timed poses (arcs every
+/// `step` metres, pivots every 15 degrees), the first at `t0`, at speed
+/// `v` and pivot rate `rate`. Returns the end time.
+pub(super) fn timed_samples(start: Pose, pieces: &[Piece], t0: f64, v: f32, rate: f32, out: &mut Vec<super::TimedPose>) -> f64 {
+    let mut t = t0;
+    let mut heading = start.heading;
+    for piece in pieces {
+        match *piece {
+            Piece::Line { from, to } => {
+                let l = piece.length();
+                if l > 1e-6 {
+                    heading = heading_between(from, to, heading);
+                    t += f64::from(l / v);
+                    out.push(super::TimedPose::new(to[0], to[1], heading, t));
+                }
+            }
+            Piece::Arc { sweep, .. } => {
+                let l = piece.length();
+                #[expect(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "short arcs")]
+                let n = ((l / 0.5).ceil() as usize).max(1);
+                let end = piece.end_pose(heading);
+                for k in 1..=n {
+                    #[expect(clippy::cast_precision_loss, reason = "small counts")]
+                    let f = k as f32 / n as f32;
+                    let p = piece.point_at(l * f);
+                    let h = wrap(heading + sweep * f);
+                    out.push(super::TimedPose::new(p[0], p[1], h, t + f64::from(l * f / v)));
+                }
+                t += f64::from(l / v);
+                heading = end.heading;
+            }
+            Piece::Pivot { at, from_heading, to_heading } => {
+                let d = wrap(to_heading - from_heading);
+                #[expect(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "at most a few steps")]
+                let n = ((d.abs() / 0.26).ceil() as usize).max(1);
+                for k in 1..=n {
+                    #[expect(clippy::cast_precision_loss, reason = "small counts")]
+                    let f = k as f32 / n as f32;
+                    out.push(super::TimedPose::new(at[0], at[1], wrap(from_heading + d * f), t + f64::from(d.abs() * f / rate)));
+                }
+                t += f64::from(d.abs() / rate);
+                heading = to_heading;
+            }
+        }
+    }
+    t
+}

@@ -1,0 +1,126 @@
+use super::*;
+use crate::graph::{build, GraphParams, Side, VehicleProfile};
+use crate::rows::{find_rows, RowParams, RowTree};
+
+/// `rows` rows of `per_row` trees, 3 m apart along x, rows 5 m apart.
+fn block(rows: usize, per_row: usize, profile: VehicleProfile) -> Router {
+    let mut trees = Vec::new();
+    for r in 0..rows {
+        for k in 0..per_row {
+            #[expect(clippy::cast_possible_truncation, clippy::cast_precision_loss, reason = "small test grids")]
+            trees.push(RowTree { id: trees.len() as u32, xy: [k as f32 * 3.0, r as f32 * 5.0], crown_diameter_m: 2.5 });
+        }
+    }
+    let rows = find_rows(&trees, None, &RowParams::default()).expect("rows");
+    Router::new(build(&rows, &trees, None, [0.0; 3], &GraphParams { vehicle: profile, ..GraphParams::default() }).expect("graph"))
+}
+
+fn robot(id: &str, start: Pose, goals: Vec<Goal>) -> RobotSpec {
+    RobotSpec { id: id.to_owned(), start, goals, speed_mps: None, earliest_start_s: 0.0, dwell_s: 0.0 }
+}
+
+/// A pose just behind access node `n`, facing its way.
+fn behind(router: &Router, tree: u32, side: Side) -> Pose {
+    let p = router.graph().access_nodes(tree, side).next().expect("access node").pose;
+    Pose::new(p.x - 0.3 * p.heading.cos(), p.y - 0.3 * p.heading.sin(), p.heading)
+}
+
+fn assert_clean(router: &Router, planner: &FleetPlanner, plans: &[RobotPlan]) {
+    let conflicts = check(router.graph(), plans, &CheckParams::new(planner.separation_m()));
+    assert!(conflicts.is_empty(), "conflicts: {conflicts:#?}");
+}
+
+#[test]
+fn two_robots_in_one_aisle_keep_their_distance() {
+    for profile in [VehicleProfile::differential_drive(), VehicleProfile::ackermann()] {
+        let router = block(4, 10, profile);
+        let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+        // Both start in corridor 2 (forward, facing +x), `a` a tree behind
+        // `b`, and both go to corridor 3 (backward), `b` to the far tree:
+        // `a` follows `b` all the way at a safe distance.
+        let a = robot("a", behind(&router, 17, Side::Left), vec![Goal::Tree { tree_id: 24, side: Side::Left }]);
+        let b = robot("b", behind(&router, 18, Side::Left), vec![Goal::Tree { tree_id: 21, side: Side::Left }]);
+        let req = FleetRequest { robots: vec![a, b], moving: Vec::new() };
+        let plan = planner.plan(&router, &req).expect("plan");
+        assert_eq!(plan.plans.len(), 2);
+        assert_clean(&router, &planner, &plan.plans);
+        assert!(plan.makespan_s >= plan.lower_bound_makespan_s - 1e-6, "{profile:?}: {} < {}", plan.makespan_s, plan.lower_bound_makespan_s);
+        for p in &plan.plans {
+            assert!(p.path.windows(2).all(|w| w[1].t >= w[0].t - 1e-9), "{profile:?}: time goes back in {}", p.robot);
+            assert!(p.total_time_s >= p.independent_s - 1e-6);
+        }
+    }
+}
+
+#[test]
+fn a_crowded_block_conflicts_when_planned_independently_and_not_jointly() {
+    let router = block(6, 12, VehicleProfile::differential_drive());
+    let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+    // Ten robots spread over the aisles, each sent to a tree across the block.
+    let starts = [(1, Side::Right), (4, Side::Right), (8, Side::Right), (13, Side::Left), (17, Side::Left), (21, Side::Left), (38, Side::Right), (42, Side::Right), (50, Side::Left), (55, Side::Left)];
+    let goals = [(60, Side::Left), (66, Side::Right), (30, Side::Left), (2, Side::Left), (45, Side::Right), (10, Side::Right), (26, Side::Right), (70, Side::Left), (6, Side::Right), (34, Side::Left)];
+    let robots: Vec<RobotSpec> = starts
+        .iter()
+        .zip(goals)
+        .enumerate()
+        .map(|(k, (&(t, s), (gt, gs)))| robot(&format!("r{k}"), behind(&router, t, s), vec![Goal::Tree { tree_id: gt, side: gs }]))
+        .collect();
+    let req = FleetRequest { robots, moving: Vec::new() };
+    let alone = planner.independent(&router, &req).expect("independent");
+    let conflicts = check(router.graph(), &alone, &CheckParams::new(planner.separation_m()));
+    assert!(!conflicts.is_empty(), "independent routes on a crowded block should conflict");
+    let plan = planner.plan(&router, &req).expect("fleet plan");
+    assert_clean(&router, &planner, &plan.plans);
+    assert!(plan.makespan_s <= 1.5 * plan.lower_bound_makespan_s, "makespan {} vs bound {}", plan.makespan_s, plan.lower_bound_makespan_s);
+}
+
+#[test]
+fn a_robot_standing_on_the_way_moves_first() {
+    let router = block(4, 10, VehicleProfile::differential_drive());
+    let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+    // `blocker` stands in corridor 1; `late` must drive past it to tree 21.
+    let blocker = robot("blocker", behind(&router, 16, Side::Left), vec![Goal::Tree { tree_id: 36, side: Side::Right }]);
+    let late = robot("late", behind(&router, 19, Side::Left), vec![Goal::Tree { tree_id: 11, side: Side::Left }]);
+    let req = FleetRequest { robots: vec![late, blocker], moving: Vec::new() };
+    let plan = planner.plan(&router, &req).expect("plan");
+    assert_clean(&router, &planner, &plan.plans);
+}
+
+#[test]
+fn goal_sequences_and_moving_robots_are_respected() {
+    let router = block(4, 10, VehicleProfile::differential_drive());
+    let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+    let mut first = robot("first", behind(&router, 18, Side::Left), vec![Goal::Tree { tree_id: 14, side: Side::Left }, Goal::Tree { tree_id: 33, side: Side::Right }]);
+    first.dwell_s = 5.0;
+    let one = planner.plan(&router, &FleetRequest { robots: vec![first], moving: Vec::new() }).expect("first plan");
+    assert_eq!(one.plans[0].goal_arrivals_s.len(), 2);
+    assert!(one.plans[0].goal_arrivals_s[1] > one.plans[0].goal_arrivals_s[0] + 5.0);
+    let moving = vec![MovingPlan { robot: "first".to_owned(), path: one.plans[0].path.clone() }];
+    // `second` starts a tree behind `first` in the same aisle and ends where `first` drove by.
+    let second = robot("second", behind(&router, 17, Side::Left), vec![Goal::Tree { tree_id: 12, side: Side::Left }]);
+    let two = planner.plan(&router, &FleetRequest { robots: vec![second], moving }).expect("second plan");
+    let mut all = one.plans.clone();
+    all.extend(two.plans);
+    assert_clean(&router, &planner, &all);
+}
+
+#[test]
+fn bad_fleets_name_the_robots() {
+    let router = block(4, 10, VehicleProfile::differential_drive());
+    let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+    let s = behind(&router, 15, Side::Left);
+    let same = FleetRequest { robots: vec![robot("a", s, vec![Goal::Tree { tree_id: 2, side: Side::Left }]), robot("b", Pose::new(s.x + 0.2, s.y, s.heading), vec![Goal::Tree { tree_id: 3, side: Side::Left }])], moving: Vec::new() };
+    let e = planner.plan(&router, &same).expect_err("same start");
+    assert!(matches!(e, FleetError::SameStart { .. }) && e.robots() == ["a", "b"], "{e}");
+    let unknown = FleetRequest { robots: vec![robot("c", s, vec![Goal::Tree { tree_id: 999, side: Side::Left }])], moving: Vec::new() };
+    let e = planner.plan(&router, &unknown).expect_err("unknown tree");
+    assert_eq!(e.robots(), ["c"], "{e}");
+    assert!(e.to_string().contains("999"), "{e}");
+    let t = behind(&router, 28, Side::Right);
+    let clash = FleetRequest { robots: vec![robot("d", s, vec![Goal::Tree { tree_id: 2, side: Side::Left }]), robot("e", t, vec![Goal::Tree { tree_id: 2, side: Side::Left }])], moving: Vec::new() };
+    let e = planner.plan(&router, &clash).expect_err("same goal");
+    assert!(matches!(e, FleetError::SameGoal { .. }) && e.robots() == ["d", "e"], "{e}");
+    let many: Vec<RobotSpec> = (0..=planner.capacity()).map(|k| robot(&format!("m{k}"), s, vec![Goal::Tree { tree_id: 2, side: Side::Left }])).collect();
+    let e = planner.plan(&router, &FleetRequest { robots: many, moving: Vec::new() }).expect_err("too many");
+    assert!(matches!(e, FleetError::TooManyRobots { .. }), "{e}");
+}

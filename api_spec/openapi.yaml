@@ -42,6 +42,74 @@ paths:
         '401': { $ref: '#/components/responses/Unauthorized' }
         '403': { $ref: '#/components/responses/Forbidden' }
         '429': { $ref: '#/components/responses/TooManyRequests' }
+  /healthz:
+    get:
+      operationId: healthz
+      summary: Liveness probe; 200 whenever the process serves.
+      description: Needs no role (on a server without keys, loopback clients only, like every route).
+      responses:
+        '200':
+          description: The process is alive.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [status]
+                properties:
+                  status: { type: string, enum: [ok] }
+        '401': { $ref: '#/components/responses/Unauthorized' }
+        '403': { $ref: '#/components/responses/Forbidden' }
+        '429': { $ref: '#/components/responses/TooManyRequests' }
+  /readyz:
+    get:
+      operationId: readyz
+      summary: Readiness probe; the database answers, its migrations are applied and the workers run.
+      description: Needs no role (on a server without keys, loopback clients only, like every route).
+      responses:
+        '200':
+          description: Ready to take uploads and process jobs.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [status, checks]
+                properties:
+                  status: { type: string, enum: [ready] }
+                  checks: { $ref: '#/components/schemas/ReadinessChecks' }
+        '401': { $ref: '#/components/responses/Unauthorized' }
+        '403': { $ref: '#/components/responses/Forbidden' }
+        '429': { $ref: '#/components/responses/TooManyRequests' }
+        '503':
+          description: Not ready (starting, shutting down, or a check failed); `checks` says which and why.
+          content:
+            application/problem+json:
+              schema:
+                allOf:
+                  - $ref: '#/components/schemas/Problem'
+                  - type: object
+                    required: [checks]
+                    properties:
+                      checks: { $ref: '#/components/schemas/ReadinessChecks' }
+  /metrics:
+    get:
+      operationId: metrics
+      summary: Prometheus metrics, text exposition format 0.0.4.
+      description: |
+        `orchard_http_requests_total` and `orchard_http_request_duration_seconds`
+        (by `route`, `method`, `status` class), `orchard_queue_depth`,
+        `orchard_jobs` (by `state`, read from the database),
+        `orchard_workers_running`, `orchard_pipeline_stage_duration_seconds`
+        (by `stage`) and `orchard_route_query_duration_seconds` (by `outcome`).
+        Needs no role (on a server without keys, loopback clients only).
+      responses:
+        '200':
+          description: Every metric.
+          content:
+            text/plain; version=0.0.4:
+              schema: { type: string }
+        '401': { $ref: '#/components/responses/Unauthorized' }
+        '403': { $ref: '#/components/responses/Forbidden' }
+        '429': { $ref: '#/components/responses/TooManyRequests' }
   /v1/maps:
     get:
       operationId: listMaps
@@ -371,6 +439,42 @@ paths:
         '404': { $ref: '#/components/responses/NotFound' }
         '409': { $ref: '#/components/responses/Conflict' }
         '429': { $ref: '#/components/responses/TooManyRequests' }
+  /v1/maps/{id}/recording.rrd:
+    parameters:
+      - $ref: '#/components/parameters/MapId'
+    get:
+      operationId: getRecording
+      summary: A Rerun recording of the current version (cloud by class, trees, rows, corridors, headlands, graph).
+      description: >-
+        Made on request from the version's files, for the Rerun viewer of rerun 0.36. Layers are entity
+        paths a user can toggle: map/cloud/{ground,tree,other}, map/trees, map/rows, map/corridors,
+        map/headlands, graph/nodes, graph/headings, graph/edges/{aisle,headland,turn}. Only builds with
+        the `rerun` cargo feature make recordings; others answer 501.
+      parameters:
+        - $ref: '#/components/parameters/IfNoneMatch'
+        - name: full
+          in: query
+          required: false
+          description: The whole cloud instead of at most 500,000 points (every n-th point).
+          schema: { type: boolean, default: false }
+      responses:
+        '200':
+          description: The `.rrd` file.
+          headers:
+            ETag: { $ref: '#/components/headers/ETag' }
+          content:
+            application/octet-stream:
+              schema: { type: string, format: binary }
+        '304': { $ref: '#/components/responses/NotModified' }
+        '400': { $ref: '#/components/responses/BadRequest' }
+        '401': { $ref: '#/components/responses/Unauthorized' }
+        '403': { $ref: '#/components/responses/Forbidden' }
+        '404': { $ref: '#/components/responses/NotFound' }
+        '409': { $ref: '#/components/responses/Conflict' }
+        '429': { $ref: '#/components/responses/TooManyRequests' }
+        '501':
+          description: 'This build has no Rerun support (built without `--features rerun`).'
+          content: { application/problem+json: { schema: { $ref: '#/components/schemas/Problem' } } }
   /v1/maps/{id}/routes:
     parameters:
       - $ref: '#/components/parameters/MapId'
@@ -436,6 +540,40 @@ paths:
                         route: { $ref: '#/components/schemas/Route' }
                         error: { type: string }
                         status: { type: integer }
+        '400': { $ref: '#/components/responses/BadRequest' }
+        '401': { $ref: '#/components/responses/Unauthorized' }
+        '403': { $ref: '#/components/responses/Forbidden' }
+        '404': { $ref: '#/components/responses/NotFound' }
+        '409': { $ref: '#/components/responses/Conflict' }
+        '415': { $ref: '#/components/responses/UnsupportedMediaType' }
+        '422': { $ref: '#/components/responses/Unprocessable' }
+        '429': { $ref: '#/components/responses/TooManyRequests' }
+  /v1/maps/{id}/fleet-plans:
+    parameters:
+      - $ref: '#/components/parameters/MapId'
+    post:
+      operationId: planFleet
+      summary: Conflict-free timed plans for several robots at once.
+      description: |
+        Plans every robot jointly on the map's current graph (prioritised
+        safe-interval planning over a space-time reservation table): no two
+        robots closer than `separation_m`, no head-on meeting, one robot per
+        turn area, no robot entering an aisle it cannot leave, no waiting
+        inside a turn. Robots already moving (`moving`) are respected.
+        Times are seconds from the request; poses are in the map frame.
+        422 names the robots concerned (bad or unreachable goals, starts or
+        final goals too close, more robots than the orchard holds, no plan).
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: '#/components/schemas/FleetRequest' }
+      responses:
+        '200':
+          description: One plan per robot, in request order, and the fleet's totals.
+          content:
+            application/json:
+              schema: { $ref: '#/components/schemas/FleetPlan' }
         '400': { $ref: '#/components/responses/BadRequest' }
         '401': { $ref: '#/components/responses/Unauthorized' }
         '403': { $ref: '#/components/responses/Forbidden' }
@@ -532,6 +670,14 @@ components:
         Retry-After: { schema: { type: integer } }
       content: { application/problem+json: { schema: { $ref: '#/components/schemas/Problem' } } }
   schemas:
+    ReadinessChecks:
+      type: object
+      description: Each readiness check, `ok` or what failed.
+      required: [database, migrations, workers]
+      properties:
+        database: { type: string }
+        migrations: { type: string }
+        workers: { type: string }
     Problem:
       type: object
       description: RFC 9457 problem details.
@@ -628,6 +774,100 @@ components:
                 tree_id: { type: integer, minimum: 0 }
                 side: { type: string, enum: [left, right] }
         vehicle: { type: string, enum: [differential_drive, ackermann] }
+    FleetGoal:
+      type: object
+      additionalProperties: false
+      description: Exactly one of `pose` or `tree`.
+      properties:
+        pose: { $ref: '#/components/schemas/Pose' }
+        tree:
+          type: object
+          required: [tree_id, side]
+          additionalProperties: false
+          properties:
+            tree_id: { type: integer, minimum: 0 }
+            side: { type: string, enum: [left, right] }
+    TimedPose:
+      type: object
+      required: [x, y, heading, t]
+      additionalProperties: false
+      properties:
+        x: { type: number }
+        y: { type: number }
+        heading: { type: number }
+        t: { type: number, description: Seconds from the request. }
+    FleetRequest:
+      type: object
+      required: [robots]
+      additionalProperties: false
+      properties:
+        robots:
+          type: array
+          minItems: 1
+          maxItems: 500
+          items:
+            type: object
+            required: [id, start]
+            additionalProperties: false
+            properties:
+              id: { type: string }
+              start: { $ref: '#/components/schemas/Pose' }
+              goal: { $ref: '#/components/schemas/FleetGoal' }
+              goals: { type: array, maxItems: 64, items: { $ref: '#/components/schemas/FleetGoal' } }
+              speed_mps: { type: number, exclusiveMinimum: 0 }
+              earliest_start_s: { type: number, minimum: 0 }
+              dwell_s: { type: number, minimum: 0 }
+        moving:
+          type: array
+          maxItems: 500
+          items:
+            type: object
+            required: [robot, path]
+            additionalProperties: false
+            properties:
+              robot: { type: string }
+              path: { type: array, minItems: 1, items: { $ref: '#/components/schemas/TimedPose' } }
+        vehicle: { type: string, enum: [differential_drive, ackermann] }
+    FleetPlan:
+      type: object
+      required: [map_version, frame, separation_m, makespan_s, sum_of_times_s, total_wait_s, lower_bound_makespan_s, lower_bound_sum_s, makespan_ratio, attempts, order, plans]
+      properties:
+        map_version: { type: integer }
+        frame: { type: string }
+        separation_m: { type: number }
+        makespan_s: { type: number }
+        sum_of_times_s: { type: number }
+        total_wait_s: { type: number }
+        lower_bound_makespan_s: { type: number }
+        lower_bound_sum_s: { type: number }
+        makespan_ratio: { type: number }
+        attempts: { type: integer }
+        order: { type: array, items: { type: string } }
+        plans:
+          type: array
+          items:
+            type: object
+            required: [robot, path, waits, goal_arrivals_s, arrival_s, total_time_s, wait_s, length_m, independent_s]
+            properties:
+              robot: { type: string }
+              path: { type: array, items: { $ref: '#/components/schemas/TimedPose' } }
+              waits:
+                type: array
+                items:
+                  type: object
+                  required: [x, y, heading, from_s, until_s]
+                  properties:
+                    x: { type: number }
+                    y: { type: number }
+                    heading: { type: number }
+                    from_s: { type: number }
+                    until_s: { type: number }
+              goal_arrivals_s: { type: array, items: { type: number } }
+              arrival_s: { type: number }
+              total_time_s: { type: number }
+              wait_s: { type: number }
+              length_m: { type: number }
+              independent_s: { type: number }
     Route:
       type: object
       required: [frame, length_m, time_s, poses, node_ids, edge_ids, map_version]

@@ -5,4 +5,5 @@
 //! pipeline. The `orchard` binary (`main.rs`) parses the command line and
 //! calls into [`service`].
 
+pub mod recording;
 pub mod service;

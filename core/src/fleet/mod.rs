@@ -80,6 +80,8 @@ pub const DEFAULT_MAX_STATES: usize = 200_000;
 pub const DEFAULT_HORIZON_S: f64 = 4.0 * 3600.0;
 /// Most robots in one request.
 pub const MAX_ROBOTS: usize = 500;
+/// Most poses in a moving robot's path.
+pub const MAX_MOVING_POSES: usize = 100_000;
 /// Most goals per robot.
 pub const MAX_GOALS: usize = 64;
 /// How soon after its earliest start a robot not yet planned is taken to leave, seconds.
@@ -555,6 +557,9 @@ impl FleetPlanner {
         let indep = self.independent(router, req)?;
         let legs = self.prepare(router, req)?;
         let n = req.robots.len();
+        if req.moving.len() > MAX_ROBOTS {
+            return Err(FleetError::Invalid(format!("{} moving robots; at most {MAX_ROBOTS}", req.moving.len())));
+        }
         let mut base = Table::new(self.grid.len());
         #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
         let moving_id = |k: usize| (n + k) as u32;
@@ -623,6 +628,9 @@ impl FleetPlanner {
     /// its poses holds the cells swept, for the stretch's time span; it
     /// stays at its last pose.
     fn reserve_moving(&self, table: &mut Table, m: &MovingPlan, id: u32) -> Result<(), FleetError> {
+        if m.path.len() > MAX_MOVING_POSES {
+            return Err(FleetError::Invalid(format!("moving robot `{}` has {} path poses; at most {MAX_MOVING_POSES}", m.robot, m.path.len())));
+        }
         if m.path.is_empty() {
             return Err(FleetError::Invalid(format!("moving robot `{}` has an empty path", m.robot)));
         }

@@ -2,6 +2,7 @@
 
 mod eval;
 mod ground;
+mod healthcheck;
 mod info;
 mod process;
 mod keys;
@@ -10,6 +11,7 @@ mod synth;
 mod train;
 
 use clap::{Parser, Subcommand};
+use orchard_server::service::config::{LogFormat, DEFAULT_LOG_FORMAT};
 
 /// Turns a LiDAR map of an orchard into a map robots can work with.
 #[derive(Debug, Parser)]
@@ -17,6 +19,9 @@ use clap::{Parser, Subcommand};
 pub(crate) struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Log lines as text or as one JSON object per line.
+    #[arg(long, global = true, env = "ORCHARD_LOG_FORMAT", value_enum, default_value_t = DEFAULT_LOG_FORMAT)]
+    pub(crate) log_format: LogFormat,
 }
 
 #[derive(Debug, Subcommand)]
@@ -39,6 +44,8 @@ enum Command {
     /// Manage the service's API keys.
     #[command(subcommand)]
     Keys(keys::KeysCommand),
+    /// Ask a running service on this machine whether it is alive (exit 0) or not (exit 1).
+    Healthcheck(healthcheck::HealthcheckArgs),
 }
 
 /// Runs the chosen subcommand.
@@ -51,6 +58,7 @@ pub(crate) fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Process(args) => process::run(&args),
         Command::Serve(args) => serve::run(args),
         Command::Keys(cmd) => keys::run(cmd),
+        Command::Healthcheck(args) => healthcheck::run(&args),
         Command::Train(args) => train::run(&args),
     }
 }

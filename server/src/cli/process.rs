@@ -8,7 +8,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use orchard_core::detect::default_detector;
 use orchard_core::graph::VehicleProfile;
 use orchard_core::io::{read_file, ReadOptions};
-use orchard_core::pipeline::{process, ProcessParams, Stage, UserTree};
+use orchard_core::pipeline::{process, ProcessOutput, ProcessParams, Stage, UserTree};
+use orchard_core::route::{Goal, RouteQuery, Router};
+use orchard_server::recording::{self, Layers, Options, TreeBox};
 
 /// Vehicle profile names on the command line.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -48,6 +50,17 @@ pub(crate) struct ProcessArgs {
     /// No progress bar (for logs).
     #[arg(long)]
     quiet: bool,
+    /// Also write a Rerun recording of the results to FILE (a build with
+    /// `--features rerun`; open it with the viewer of rerun 0.36).
+    #[arg(long, value_name = "FILE")]
+    rrd: Option<PathBuf>,
+    /// Put the whole cloud in the recording (default: at most 500,000 points).
+    #[arg(long, requires = "rrd")]
+    rrd_full: bool,
+    /// A route to draw in the recording, map frame, heading in radians:
+    /// `X,Y,HEADING:X,Y,HEADING` (start:goal). May be repeated.
+    #[arg(long, requires = "rrd", value_name = "START:GOAL")]
+    rrd_route: Vec<String>,
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
@@ -90,7 +103,49 @@ fn params(args: &ProcessArgs) -> anyhow::Result<ProcessParams> {
     Ok(p)
 }
 
+/// A `X,Y,HEADING:X,Y,HEADING` route request (map frame).
+fn parse_route(text: &str) -> anyhow::Result<[[f64; 3]; 2]> {
+    let pose = |p: &str| -> Option<[f64; 3]> {
+        let v: Vec<f64> = p.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().ok()?;
+        <[f64; 3]>::try_from(v).ok().filter(|v| v.iter().all(|x| x.is_finite()))
+    };
+    let parsed = text.split_once(':').and_then(|(a, b)| Some([pose(a)?, pose(b)?]));
+    parsed.with_context(|| format!("--rrd-route `{text}`: expected X,Y,HEADING:X,Y,HEADING (map frame, radians)"))
+}
+
+/// Writes the Rerun recording of `out`, with the routes asked for.
+fn write_recording(args: &ProcessArgs, cloud: &orchard_core::PointCloud, out: &ProcessOutput, path: &Path) -> anyhow::Result<()> {
+    let t = Instant::now();
+    let router = Router::new(out.graph.clone());
+    let mut buffers = router.buffers();
+    let mut routes = Vec::new();
+    for text in &args.rrd_route {
+        let [s, g] = parse_route(text)?;
+        let query = RouteQuery { start: out.graph.to_local(s[0], s[1], s[2]), goal: Goal::Pose(out.graph.to_local(g[0], g[1], g[2])) };
+        routes.push(router.route(&query, &mut buffers).with_context(|| format!("--rrd-route `{text}`"))?);
+    }
+    let trees: Vec<TreeBox> = out.trees.iter().map(|t| TreeBox { id: t.id, min: t.min, max: t.max }).collect();
+    let layers = Layers { cloud, classes: &out.classes, trees: &trees, graph: &out.graph, routes: &routes };
+    let rec = recording::encode(&layers, &Options::full_cloud(args.rrd_full))?;
+    std::fs::write(path, &rec.bytes).with_context(|| format!("writing {}", path.display()))?;
+    println!(
+        "recording   {} ({} points, every {}; {:.1} MB; {:.3} s)",
+        path.display(),
+        rec.points,
+        rec.stride,
+        rec.bytes.len() as f64 / 1e6,
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
 pub(crate) fn run(args: &ProcessArgs) -> anyhow::Result<()> {
+    if args.rrd.is_some() && !recording::ENABLED {
+        anyhow::bail!(recording::NO_RERUN_SUPPORT);
+    }
+    for text in &args.rrd_route {
+        parse_route(text)?;
+    }
     let params = params(args)?;
     let t0 = Instant::now();
     let cloud = read_file(&args.map, &ReadOptions::default())?.cloud;
@@ -112,6 +167,9 @@ pub(crate) fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let t1 = Instant::now();
     out.write_dir(&cloud, &args.out)?;
     let write_s = t1.elapsed().as_secs_f64();
+    if let Some(path) = &args.rrd {
+        write_recording(args, &cloud, &out, path)?;
+    }
     println!("points      {}", cloud.len());
     println!("detector    {}", out.detector);
     println!("trees       {}", out.trees.len());

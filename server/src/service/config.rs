@@ -24,6 +24,18 @@ pub const SAMPLE_BYTES: u64 = 16 << 20;
 /// Default `Retry-After` for a full queue, seconds.
 pub const DEFAULT_RETRY_AFTER_SECS: u64 = 30;
 
+/// Default log format.
+pub const DEFAULT_LOG_FORMAT: LogFormat = LogFormat::Text;
+
+/// How log lines are written (`--log-format`, `ORCHARD_LOG_FORMAT`; every subcommand).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogFormat {
+    /// Human-readable lines.
+    Text,
+    /// One JSON object per line (fields flattened, spans listed), for log collectors.
+    Json,
+}
+
 /// Settings of `orchard serve`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Config {

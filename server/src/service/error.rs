@@ -60,6 +60,10 @@ pub enum AppError {
         /// Seconds to wait.
         retry_after: u64,
     },
+    /// 501: this build lacks the feature the request needs (Rerun recordings
+    /// without the `rerun` cargo feature).
+    #[error("{0}")]
+    NotImplemented(String),
     /// 503: the service cannot take this now (queue full, shutting down).
     #[error("{detail}")]
     Unavailable {
@@ -88,6 +92,7 @@ impl AppError {
             Self::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             Self::Unprocessable(_) => StatusCode::UNPROCESSABLE_ENTITY,
             Self::TooManyRequests { .. } => StatusCode::TOO_MANY_REQUESTS,
+            Self::NotImplemented(_) => StatusCode::NOT_IMPLEMENTED,
             Self::Unavailable { .. } => StatusCode::SERVICE_UNAVAILABLE,
             Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
@@ -108,6 +113,7 @@ impl AppError {
             Self::UnsupportedMediaType(_) => "unsupported-media-type",
             Self::Unprocessable(_) => "unprocessable-content",
             Self::TooManyRequests { .. } => "too-many-requests",
+            Self::NotImplemented(_) => "not-implemented",
             Self::Unavailable { .. } => "unavailable",
             Self::Internal(_) => "internal",
         }

@@ -20,6 +20,21 @@ pub struct GraphEntry {
     pub etag: String,
     /// Forms and the routing graph.
     pub forms: GraphForms,
+    /// The fleet planner's index of the graph, built on first use.
+    pub fleet: std::sync::OnceLock<Result<orchard_core::fleet::FleetPlanner, orchard_core::fleet::FleetError>>,
+}
+
+impl GraphEntry {
+    /// The fleet planner for this graph (built once, on first use).
+    ///
+    /// # Errors
+    /// When the graph cannot be prepared.
+    pub fn fleet_planner(&self) -> Result<&orchard_core::fleet::FleetPlanner, orchard_core::fleet::FleetError> {
+        self.fleet
+            .get_or_init(|| orchard_core::fleet::FleetPlanner::new(&self.forms.router, orchard_core::fleet::FleetParams::default()))
+            .as_ref()
+            .map_err(Clone::clone)
+    }
 }
 
 impl std::ops::Deref for GraphEntry {
@@ -70,7 +85,7 @@ impl GraphCache {
             .await
             .map_err(|e| AppError::Internal(anyhow::anyhow!("graph task: {e}")))?
             .map_err(|e| AppError::Internal(anyhow::anyhow!("stored graph of {map_id}: {e}")))?;
-        let entry = Arc::new(GraphEntry { version: v.version, etag: v.etag, forms });
+        let entry = Arc::new(GraphEntry { version: v.version, etag: v.etag, forms, fleet: std::sync::OnceLock::new() });
         let mut map = self.inner.write().unwrap_or_else(std::sync::PoisonError::into_inner);
         if map.get(map_id).is_none_or(|old| old.version <= entry.version) {
             map.insert(map_id.to_owned(), entry);

@@ -9,6 +9,7 @@
 //! - [`graphs`]: current graphs in memory, for routes and downloads.
 //! - [`auth`]: API keys, roles, the loopback rule and the rate limit.
 //! - [`http`]: the REST API; [`error`]: problem+json errors.
+//! - [`metrics`]: Prometheus metrics (`GET /metrics`).
 //!
 //! [`Application::build`] opens the store, re-queues jobs whose process
 //! died, binds the listener (port 0 works: [`Application::port`]) and starts
@@ -21,6 +22,7 @@ pub mod db;
 pub mod error;
 pub mod graphs;
 pub mod http;
+pub mod metrics;
 pub mod pipeline;
 pub mod queue;
 pub mod upload;
@@ -74,6 +76,7 @@ impl Application {
             queue: queue::JobQueue::new(),
             graphs,
             keys,
+            metrics: Arc::new(metrics::Metrics::new()?),
         };
         let addr = listener.local_addr()?;
         tracing::info!(%addr, data = %state.config.data_dir.display(), workers, graphs = loaded, "orchard map service listening");
@@ -118,8 +121,9 @@ impl Application {
                 config: Arc::clone(&state.config),
                 queue: state.queue.clone(),
                 graphs: state.graphs.clone(),
+                metrics: Arc::clone(&state.metrics),
             };
-            handles.push(tokio::spawn(worker.run()));
+            handles.push(worker.spawn());
         }
         state.queue.wake();
         let app = http::app(state.clone()).into_make_service_with_connect_info::<SocketAddr>();

@@ -130,6 +130,8 @@ pub struct RunOutput {
     pub report: String,
     /// `[{stage, seconds}]`, JSON.
     pub timings_json: String,
+    /// The same timings: (stage, seconds).
+    pub timings: Vec<(String, f64)>,
 }
 
 /// Why a run ended without output.
@@ -190,7 +192,7 @@ pub fn run(input: &RunInput, progress: &Progress<'_>) -> Result<RunOutput, RunEr
     out.write_dir(&cloud, &input.out_dir).map_err(|e| failed(&e))?;
     let output = records(&out, &cloud, input, timings_json(&timings))?;
     timings.push(("write".to_owned(), t.elapsed().as_secs_f64()));
-    Ok(RunOutput { timings_json: timings_json(&timings), ..output })
+    Ok(RunOutput { timings_json: timings_json(&timings), timings, ..output })
 }
 
 /// The records and documents of a finished run, map frame.
@@ -280,6 +282,7 @@ fn records(out: &ProcessOutput, cloud: &orchard_core::PointCloud, input: &RunInp
         detector: out.detector.clone(),
         report: report.to_string(),
         timings_json: timings,
+        timings: Vec::new(),
     })
 }
 

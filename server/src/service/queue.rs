@@ -12,7 +12,7 @@
 
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -24,6 +24,7 @@ use super::config::Config;
 use super::db;
 use super::db::jobs::JobRow;
 use super::graphs::GraphCache;
+use super::metrics::Metrics;
 use super::pipeline::{self, RunError, RunInput};
 
 /// A change to a job, for listeners (server-sent events).
@@ -45,6 +46,8 @@ struct Inner {
     events: broadcast::Sender<JobEvent>,
     cancels: Mutex<HashMap<String, Arc<AtomicBool>>>,
     stopping: Arc<AtomicBool>,
+    /// Worker tasks alive (see [`WorkerAlive`]).
+    workers: AtomicUsize,
 }
 
 impl Default for JobQueue {
@@ -64,6 +67,7 @@ impl JobQueue {
                 events,
                 cancels: Mutex::new(HashMap::new()),
                 stopping: Arc::new(AtomicBool::new(false)),
+                workers: AtomicUsize::new(0),
             }),
         }
     }
@@ -99,12 +103,38 @@ impl JobQueue {
         self.inner.wake.notify_waiters();
     }
 
-    fn is_stopping(&self) -> bool {
+    /// Whether [`JobQueue::stop`] was called.
+    #[must_use]
+    pub fn is_stopping(&self) -> bool {
         self.inner.stopping.load(Ordering::SeqCst)
+    }
+
+    /// How many worker tasks are alive.
+    #[must_use]
+    pub fn running_workers(&self) -> usize {
+        self.inner.workers.load(Ordering::SeqCst)
     }
 
     fn lock_cancels(&self) -> std::sync::MutexGuard<'_, HashMap<String, Arc<AtomicBool>>> {
         self.inner.cancels.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+/// Counts a worker task as alive until dropped (with the task, however it
+/// ends, panics included).
+#[derive(Debug)]
+struct WorkerAlive(JobQueue);
+
+impl WorkerAlive {
+    fn new(queue: &JobQueue) -> Self {
+        queue.inner.workers.fetch_add(1, Ordering::SeqCst);
+        Self(queue.clone())
+    }
+}
+
+impl Drop for WorkerAlive {
+    fn drop(&mut self) {
+        self.0.inner.workers.fetch_sub(1, Ordering::SeqCst);
     }
 }
 
@@ -130,9 +160,21 @@ pub struct Worker {
     pub queue: JobQueue,
     /// Graph cache to refresh after a commit.
     pub graphs: GraphCache,
+    /// Where stage durations are recorded.
+    pub metrics: Arc<Metrics>,
 }
 
 impl Worker {
+    /// Starts [`Worker::run`] on the runtime; the worker counts as running
+    /// (readiness, metrics) from this call until its task ends.
+    pub fn spawn(self) -> tokio::task::JoinHandle<()> {
+        let alive = WorkerAlive::new(&self.queue);
+        tokio::spawn(async move {
+            let _alive = alive;
+            self.run().await;
+        })
+    }
+
     /// Runs until the queue is stopped.
     pub async fn run(self) {
         while !self.queue.is_stopping() {
@@ -163,7 +205,7 @@ impl Worker {
             return Ok(ExecutionOutcome::EmptyQueue);
         };
         self.queue.publish(&job.id);
-        let span = tracing::info_span!("job", job.id = %job.id, map.id = %job.map_id, attempt = job.attempts);
+        let span = tracing::info_span!("job", job.id = %job.id, map.id = %job.map_id, attempt = job.attempts, worker = self.index);
         let id = job.id.clone();
         let result = tracing::Instrument::instrument(self.execute(job), span).await;
         self.queue.lock_cancels().remove(&id);
@@ -226,9 +268,12 @@ impl Worker {
         let (progress_tx, mut progress_rx) = mpsc::unbounded_channel::<(String, f64, String)>();
         let (done_tx, done_rx) = oneshot::channel();
         let stopping = Arc::clone(&self.queue.inner.stopping);
+        // The job's span, so the pipeline thread's logs carry the job and map ids.
+        let span = tracing::Span::current();
         std::thread::Builder::new()
             .name(format!("orchard-job-{}", self.index))
             .spawn(move || {
+                let _entered = span.enter();
                 let progress = move |stage: &str, overall: f64, timings: String| {
                     let _ = progress_tx.send((stage.to_owned(), overall, timings));
                     !cancel.load(Ordering::SeqCst) && !stopping.load(Ordering::SeqCst)
@@ -240,6 +285,9 @@ impl Worker {
             .context("starting a pipeline thread")?;
         let mut last = (String::new(), -1.0_f64);
         while let Some((stage, overall, timings)) = progress_rx.recv().await {
+            if stage != last.0 {
+                tracing::info!(stage = %stage, "stage started");
+            }
             if stage != last.0 || overall - last.1 >= 0.01 {
                 db::jobs::set_progress(&self.db, job_id, &stage, overall, &timings).await?;
                 self.queue.publish(job_id);
@@ -288,6 +336,7 @@ impl Worker {
         }
         // Without this the version, its records and the job's success are dropped together.
         tx.commit().await?;
+        self.metrics.observe_stages(&out.timings);
         self.graphs.refresh(&self.db, &job.map_id).await?;
         tracing::info!(version, trees = out.trees.len(), "job succeeded");
         Ok(())

@@ -2,7 +2,10 @@
 //! against a fresh database and data folder per test.
 
 mod api;
+mod console;
 mod crash;
 mod errors;
 mod helpers;
+mod ops;
+mod recording;
 mod spec;

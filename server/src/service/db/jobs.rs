@@ -83,6 +83,14 @@ pub async fn count_queued(db: impl SqliteExecutor<'_>) -> Result<i64, sqlx::Erro
     sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state = 'queued'").fetch_one(db).await
 }
 
+/// How many jobs are in each state (states without a job are left out).
+///
+/// # Errors
+/// Database errors.
+pub async fn count_by_state(db: impl SqliteExecutor<'_>) -> Result<Vec<(String, i64)>, sqlx::Error> {
+    sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state").fetch_all(db).await
+}
+
 /// The job with this id.
 ///
 /// # Errors

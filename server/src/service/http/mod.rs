@@ -3,15 +3,17 @@
 //! by [`Api`] so the spec test can compare them with `api_spec/openapi.yaml`).
 
 mod conditional;
+mod console;
+mod fleet;
 mod jobs;
 mod maps;
+mod ops;
 mod results;
 mod routes;
 
 use std::sync::Arc;
 use std::time::Duration;
 
-use axum::extract::{MatchedPath, Request};
 use axum::routing::{get, MethodRouter};
 use axum::Router;
 use sqlx::SqlitePool;
@@ -22,6 +24,7 @@ use super::auth::{KeyStore, RateLimiter};
 use super::config::Config;
 use super::error::{log_internal_errors, AppError};
 use super::graphs::GraphCache;
+use super::metrics::Metrics;
 use super::queue::JobQueue;
 
 /// What every handler can reach.
@@ -39,6 +42,8 @@ pub struct AppState {
     pub keys: Arc<KeyStore>,
     /// Per-client rate limit.
     pub limiter: Arc<RateLimiter>,
+    /// Prometheus metrics.
+    pub metrics: Arc<Metrics>,
 }
 
 /// A router that records the paths it serves.
@@ -70,6 +75,8 @@ pub fn api_router() -> Api {
     let api = maps::routes(api);
     let api = results::routes(api);
     let api = jobs::routes(api);
+    let api = ops::routes(api);
+    let api = fleet::routes(api);
     routes::routes(api)
 }
 
@@ -84,16 +91,16 @@ pub fn served_paths() -> Vec<&'static str> {
 pub fn app(state: AppState) -> Router {
     api_router()
         .router
+        .merge(console::router())
         .fallback(|uri: axum::http::Uri| async move { AppError::NoRoute(uri.path().to_owned()) })
         .layer(axum::middleware::from_fn_with_state(state.clone(), super::auth::authenticate))
         .layer(axum::middleware::from_fn(log_internal_errors))
         .layer(CompressionLayer::new())
+        .layer(axum::middleware::from_fn_with_state(Arc::clone(&state.metrics), super::metrics::track_requests))
         .layer(
-            TraceLayer::new_for_http().make_span_with(|request: &Request| {
-                // The matched route, not the raw path, keeps the field low-cardinality.
-                let route = request.extensions().get::<MatchedPath>().map_or("unmatched", MatchedPath::as_str);
-                tracing::debug_span!("request", method = %request.method(), route)
-            }),
+            TraceLayer::new_for_http()
+                .make_span_with(ops::request_span)
+                .on_response(|r: &axum::http::Response<_>, latency, span: &tracing::Span| ops::record_response(r.status(), latency, span)),
         )
         .layer(tower_http::timeout::TimeoutLayer::with_status_code(axum::http::StatusCode::REQUEST_TIMEOUT, Duration::from_secs(3600)))
         .with_state(state)

@@ -26,6 +26,7 @@ pub(super) fn routes(api: Api) -> Api {
         .route("/v1/maps/{id}/graph.geojson", get(graph_geojson))
         .route("/v1/maps/{id}/occupancy", get(occupancy))
         .route("/v1/maps/{id}/classified.las", get(classified))
+        .route("/v1/maps/{id}/recording.rrd", get(recording))
 }
 
 /// The current version of a map: 404 for no map, 409 while none has committed.
@@ -136,6 +137,52 @@ async fn classified(
     let file = tokio::fs::File::open(&path).await.map_err(|e| missing_file(e, "classified.las"))?;
     let body = Body::from_stream(tokio_util::io::ReaderStream::with_capacity(file, 1 << 20));
     Ok(respond(&headers, &etag(&v.etag, "las"), "application/vnd.las", body))
+}
+
+#[derive(Debug, Deserialize)]
+struct RecordingQuery {
+    /// The whole cloud instead of at most `recording::DEFAULT_MAX_POINTS` points.
+    full: Option<bool>,
+}
+
+/// A Rerun recording of the current version (501 in builds without the
+/// `rerun` feature). Built from the version's files on a blocking thread.
+async fn recording(
+    State(state): State<AppState>,
+    _: Reader,
+    AppPath(id): AppPath<String>,
+    AppQuery(q): AppQuery<RecordingQuery>,
+    headers: HeaderMap,
+) -> AppResult<Response> {
+    use crate::recording::{self, Options, RecordingError};
+    if !recording::ENABLED {
+        return Err(AppError::NotImplemented(recording::NO_RERUN_SUPPORT.to_owned()));
+    }
+    let Some(entry) = state.graphs.get_or_load(&state.db, &id).await? else {
+        return current(&state, &id).await.map(|_| StatusCode::CONFLICT.into_response());
+    };
+    let full = q.full.unwrap_or(false);
+    let tag = etag(&entry.etag, if full { "rrd-full" } else { "rrd" });
+    let not_modified = respond(&headers, &tag, "application/octet-stream", Body::empty());
+    if not_modified.status() == StatusCode::NOT_MODIFIED {
+        return Ok(not_modified);
+    }
+    let v = current(&state, &id).await?;
+    let dir = state.config.data_dir.join(&v.result_dir);
+    let max_read = state.config.max_points;
+    let built = tokio::task::spawn_blocking(move || recording::encode_stored(&dir, entry.router.graph(), &Options::full_cloud(full), max_read))
+        .await
+        .map_err(|e| AppError::Internal(anyhow::anyhow!("recording task: {e}")))?;
+    let rec = built.map_err(|e| match e {
+        RecordingError::NotBuilt => AppError::NotImplemented(e.to_string()),
+        RecordingError::Missing(_) => AppError::NotFound(e.to_string()),
+        other => AppError::Internal(anyhow::anyhow!(other)),
+    })?;
+    let mut response = respond(&headers, &tag, "application/octet-stream", rec.bytes);
+    if let Ok(value) = header::HeaderValue::from_str(&format!("attachment; filename=\"{id}.rrd\"")) {
+        response.headers_mut().insert(header::CONTENT_DISPOSITION, value);
+    }
+    Ok(response)
 }
 
 async fn read_result(state: &AppState, v: &VersionRow, file: &str) -> AppResult<Bytes> {

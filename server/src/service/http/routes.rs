@@ -2,6 +2,8 @@
 //! `POST /v1/maps/{id}/routes` (one) and `/routes/batch` (many robots,
 //! planned in parallel off the runtime). Poses are in the map frame.
 
+use std::time::Instant;
+
 use axum::body::Bytes;
 use axum::extract::State;
 use axum::http::HeaderMap;
@@ -15,6 +17,7 @@ use super::{Api, AppState};
 use crate::service::auth::Reader;
 use crate::service::error::{AppError, AppJson, AppPath, AppResult};
 use crate::service::graphs::GraphEntry;
+use crate::service::metrics::Metrics;
 
 /// Most queries in one batch.
 pub(super) const MAX_BATCH: usize = 1000;
@@ -26,10 +29,17 @@ pub(super) fn routes(api: Api) -> Api {
 /// A pose in the map frame.
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct MapPose {
+pub(super) struct MapPose {
     x: f64,
     y: f64,
     heading: f64,
+}
+
+impl MapPose {
+    /// The pose in `g`'s local frame.
+    pub(super) fn local(self, g: &orchard_core::graph::NavGraph) -> Pose {
+        g.to_local(self.x, self.y, self.heading)
+    }
 }
 
 /// A tree goal.
@@ -43,9 +53,20 @@ struct TreeGoal {
 /// Where to go: a pose, or a tree and the side of its row.
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct GoalBody {
+pub(super) struct GoalBody {
     pose: Option<MapPose>,
     tree: Option<TreeGoal>,
+}
+
+impl GoalBody {
+    /// The goal in `g`'s local frame.
+    pub(super) fn goal(self, g: &orchard_core::graph::NavGraph) -> Result<Goal, AppError> {
+        match (self.pose, self.tree) {
+            (Some(p), None) => Ok(Goal::Pose(p.local(g))),
+            (None, Some(t)) => Ok(Goal::Tree { tree_id: t.tree_id, side: t.side }),
+            _ => Err(AppError::Unprocessable("`goal` needs exactly one of `pose` or `tree`".to_owned())),
+        }
+    }
 }
 
 /// One route request.
@@ -76,13 +97,7 @@ fn query(entry: &GraphEntry, body: &RouteBody) -> Result<RouteQuery, AppError> {
             g.vehicle.kind
         )));
     }
-    let local = |p: MapPose| g.to_local(p.x, p.y, p.heading);
-    let goal = match (body.goal.pose, body.goal.tree) {
-        (Some(p), None) => Goal::Pose(local(p)),
-        (None, Some(t)) => Goal::Tree { tree_id: t.tree_id, side: t.side },
-        _ => return Err(AppError::Unprocessable("`goal` needs exactly one of `pose` or `tree`".to_owned())),
-    };
-    Ok(RouteQuery { start: local(body.start), goal })
+    Ok(RouteQuery { start: body.start.local(g), goal: body.goal.goal(g)? })
 }
 
 fn route_json(entry: &GraphEntry, route: &Route) -> serde_json::Value {
@@ -101,11 +116,13 @@ fn route_json(entry: &GraphEntry, route: &Route) -> serde_json::Value {
     })
 }
 
-fn plan(entry: &GraphEntry, body: &RouteBody) -> Result<serde_json::Value, AppError> {
+/// Plans one query; the search itself is timed into `metrics`.
+fn plan(entry: &GraphEntry, body: &RouteBody, metrics: &Metrics) -> Result<serde_json::Value, AppError> {
     let q = query(entry, body)?;
-    let route = entry
-        .with_buffers(|router, buf| router.route(&q, buf))
-        .map_err(|e| AppError::Unprocessable(format!("no route: {e}")))?;
+    let started = Instant::now();
+    let route = entry.with_buffers(|router, buf| router.route(&q, buf));
+    metrics.observe_route_query(route.is_ok(), started.elapsed());
+    let route = route.map_err(|e| AppError::Unprocessable(format!("no route: {e}")))?;
     let mut json = route_json(entry, &route);
     json["map_version"] = entry.version.into();
     if let Some(robot) = &body.robot {
@@ -114,14 +131,14 @@ fn plan(entry: &GraphEntry, body: &RouteBody) -> Result<serde_json::Value, AppEr
     Ok(json)
 }
 
-async fn graph_of(state: &AppState, id: &str) -> AppResult<std::sync::Arc<GraphEntry>> {
+pub(super) async fn graph_of(state: &AppState, id: &str) -> AppResult<std::sync::Arc<GraphEntry>> {
     match state.graphs.get_or_load(&state.db, id).await? {
         Some(entry) => Ok(entry),
         None => Err(super::results::current(state, id).await.err().unwrap_or_else(|| AppError::not_found("graph of map", id))),
     }
 }
 
-fn parse<T: serde::de::DeserializeOwned>(headers: &HeaderMap, body: &Bytes) -> AppResult<T> {
+pub(super) fn parse<T: serde::de::DeserializeOwned>(headers: &HeaderMap, body: &Bytes) -> AppResult<T> {
     let value = json_body(headers, body)?;
     serde_json::from_value(value).map_err(|e| AppError::Unprocessable(format!("the route request does not fit: {e}")))
 }
@@ -135,7 +152,7 @@ async fn single(
 ) -> AppResult<AppJson<serde_json::Value>> {
     let body: RouteBody = parse(&headers, &body)?;
     let entry = graph_of(&state, &id).await?;
-    plan(&entry, &body).map(AppJson)
+    plan(&entry, &body, &state.metrics).map(AppJson)
 }
 
 async fn batch(
@@ -151,7 +168,8 @@ async fn batch(
     }
     let entry = graph_of(&state, &id).await?;
     let version = entry.version;
-    let results = tokio::task::spawn_blocking(move || plan_all(&entry, &body.queries))
+    let metrics = std::sync::Arc::clone(&state.metrics);
+    let results = tokio::task::spawn_blocking(move || plan_all(&entry, &body.queries, &metrics))
         .await
         .map_err(|e| AppError::Internal(anyhow::anyhow!("route batch: {e}")))?;
     let ok = results.iter().filter(|r| r.get("error").is_none()).count();
@@ -159,7 +177,7 @@ async fn batch(
 }
 
 /// Plans every query, split across the cores.
-fn plan_all(entry: &GraphEntry, queries: &[RouteBody]) -> Vec<serde_json::Value> {
+fn plan_all(entry: &GraphEntry, queries: &[RouteBody], metrics: &Metrics) -> Vec<serde_json::Value> {
     let threads = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
     let chunk = queries.len().div_ceil(threads).max(1);
     std::thread::scope(|scope| {
@@ -168,7 +186,7 @@ fn plan_all(entry: &GraphEntry, queries: &[RouteBody]) -> Vec<serde_json::Value>
             .map(|part| {
                 scope.spawn(move || {
                     part.iter()
-                        .map(|q| match plan(entry, q) {
+                        .map(|q| match plan(entry, q, metrics) {
                             Ok(route) => serde_json::json!({ "robot": q.robot, "route": route }),
                             Err(e) => serde_json::json!({ "robot": q.robot, "error": e.to_string(), "status": e.status().as_u16() }),
                         })

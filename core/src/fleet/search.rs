@@ -210,6 +210,13 @@ impl<'a> Searcher<'a> {
         }
         let mut ctx = Ctx { start_place, start_pose, start_cells, goal_pose, goal_cells, goal_nodes, start_joins, goal_joins, goal_join_at, direct, h: Vec::new(), last: leg.last };
         ctx.h = self.heuristic(&ctx);
+        let reachable = match leg.start {
+            LegStart::Pose(_) => ctx.start_joins.iter().any(|(j, _)| ctx.h[j.node as usize].is_finite()) || ctx.direct.is_some(),
+            LegStart::Node(n) => ctx.h[n as usize].is_finite(),
+        };
+        if !reachable {
+            return Err("the graph does not connect the start to the goal".to_owned());
+        }
         Ok(ctx)
     }
 

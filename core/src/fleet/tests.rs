@@ -124,3 +124,48 @@ fn bad_fleets_name_the_robots() {
     let e = planner.plan(&router, &FleetRequest { robots: many, moving: Vec::new() }).expect_err("too many");
     assert!(matches!(e, FleetError::TooManyRobots { .. }), "{e}");
 }
+
+/// A simulated orchard's graph, built from its true trees and free space.
+fn simulated(size: f32, seed: u64, vehicle: VehicleProfile) -> Router {
+    use crate::semantic::{CellState, Occupancy};
+    use crate::synth::{generate_scene, Family, SceneParams};
+    let scene = generate_scene(&SceneParams { size_m: [size, size], headland_m: 6.0, ..SceneParams::new(Family::Structured, seed) }).expect("scene");
+    let t = scene.traversable(0.1);
+    let g = &t.grid;
+    let cells = t.cells.iter().flat_map(|r| r.bytes().map(|b| if b == b'1' { CellState::Free } else { CellState::Occupied })).collect();
+    let grid = Occupancy::from_cells(g.origin, g.cell_m, g.cols, g.rows, cells, Vec::new()).expect("grid");
+    let trees: Vec<RowTree> = scene.trees.iter().map(|t| RowTree { id: t.id, xy: t.trunk, crown_diameter_m: t.crown_diameter_m }).collect();
+    let rows = find_rows(&trees, Some(&grid), &RowParams::default()).expect("rows");
+    Router::new(build(&rows, &trees, Some(&grid), [0.0; 3], &GraphParams { vehicle, ..GraphParams::default() }).expect("graph"))
+}
+
+/// From every node that is not an access point, to a spread of tree goals:
+/// wherever the router finds a route, a robot alone gets a plan as fast.
+fn alone_matches_router(router: &Router, label: &str) {
+    let planner = FleetPlanner::new(router, FleetParams::default()).expect("planner");
+    let g = router.graph();
+    let mut buf = router.buffers();
+    let goals: Vec<(u32, Side)> = g.nodes.iter().filter(|n| n.kind == NodeKind::Access).step_by(7).filter_map(|n| Some((n.tree_id?, n.side?))).take(6).collect();
+    let mut checked = 0;
+    for (k, start) in g.nodes.iter().filter(|n| n.kind != NodeKind::Access).enumerate() {
+        for &(tree_id, side) in &goals {
+            let goal = Goal::Tree { tree_id, side };
+            let q = crate::route::RouteQuery { start: start.pose, goal };
+            let Ok(route) = router.route(&q, &mut buf) else { continue };
+            let req = FleetRequest { robots: vec![robot(&format!("n{k}"), start.pose, vec![goal])], moving: Vec::new() };
+            let alone = planner.independent(router, &req).unwrap_or_else(|e| panic!("{label}: from node {} ({:?}) to tree {tree_id} {side:?}: {e}", start.id, start.kind));
+            let t = f64::from(route.time_s);
+            assert!((alone[0].total_time_s - t).abs() < 0.25 * t + 2.0, "{label}: {} vs router {t}", alone[0].total_time_s);
+            checked += 1;
+        }
+    }
+    assert!(checked > 20, "{label}: only {checked} routes checked");
+}
+
+#[test]
+fn a_robot_alone_reaches_every_goal_the_router_reaches() {
+    for profile in [VehicleProfile::differential_drive(), VehicleProfile::ackermann()] {
+        alone_matches_router(&block(4, 10, profile), &format!("block {profile:?}"));
+        alone_matches_router(&simulated(40.0, 7, profile), &format!("simulated {profile:?}"));
+    }
+}

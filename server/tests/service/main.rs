@@ -5,6 +5,7 @@ mod api;
 mod console;
 mod crash;
 mod errors;
+mod fleet;
 mod helpers;
 mod ops;
 mod recording;

@@ -129,12 +129,12 @@ fn write_recording(args: &ProcessArgs, cloud: &orchard_core::PointCloud, out: &P
     let rec = recording::encode(&layers, &Options::full_cloud(args.rrd_full))?;
     std::fs::write(path, &rec.bytes).with_context(|| format!("writing {}", path.display()))?;
     println!(
-        "recording   {} ({} points, every {}; {:.1} MB; {:.3} s)",
+        "recording   {:.3} s: {} ({} points, one in {}; {:.1} MB)",
+        t.elapsed().as_secs_f64(),
         path.display(),
         rec.points,
         rec.stride,
         rec.bytes.len() as f64 / 1e6,
-        t.elapsed().as_secs_f64()
     );
     Ok(())
 }
@@ -167,9 +167,6 @@ pub(crate) fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let t1 = Instant::now();
     out.write_dir(&cloud, &args.out)?;
     let write_s = t1.elapsed().as_secs_f64();
-    if let Some(path) = &args.rrd {
-        write_recording(args, &cloud, &out, path)?;
-    }
     println!("points      {}", cloud.len());
     println!("detector    {}", out.detector);
     println!("trees       {}", out.trees.len());
@@ -180,6 +177,9 @@ pub(crate) fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         println!("{:<11} {s:.3} s", stage.name());
     }
     println!("write       {write_s:.3} s");
+    if let Some(path) = &args.rrd {
+        write_recording(args, &cloud, &out, path)?;
+    }
     println!("total       {:.3} s", t0.elapsed().as_secs_f64());
     println!("wrote       {}", args.out.display());
     Ok(())

@@ -63,8 +63,24 @@ fn bench(c: &mut Criterion) {
         group.sample_size(10);
         for n in [20usize, 100] {
             let req = instance(&router, &planner, n, 7 + n as u64);
-            let plan = planner.plan(&router, &req).expect("plan");
+            let plan = match planner.plan(&router, &req) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("{name} {n} robots: no plan: {e}");
+                    continue;
+                }
+            };
             let conflicts = check(router.graph(), &plan.plans, &CheckParams::new(planner.separation_m()));
+            for c in conflicts.iter().take(5) {
+                eprintln!("  conflict {:?} {:?} at t {:.1} s ({:.1}, {:.1})", c.kind, c.robots, c.t_s, c.at[0], c.at[1]);
+                if std::env::var_os("FLEET_DEBUG").is_some() {
+                    for r in &c.robots {
+                        let p = plan.plans.iter().find(|p| &p.robot == r).expect("plan");
+                        let near: Vec<_> = p.path.iter().filter(|q| (q.t - c.t_s).abs() < 4.0).map(|q| format!("({:.1},{:.1},{:.2}@{:.1})", q.x, q.y, q.heading, q.t)).collect();
+                        eprintln!("    {r}: {}", near.join(" "));
+                    }
+                }
+            }
             let alone = planner.independent(&router, &req).expect("independent");
             let alone_conflicts = check(router.graph(), &alone, &CheckParams::new(planner.separation_m()));
             eprintln!(

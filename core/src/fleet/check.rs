@@ -26,6 +26,9 @@ use super::RobotPlan;
 pub const DEFAULT_CHECK_STEP_S: f64 = 0.05;
 /// Default tolerance on distances, metres.
 pub const DEFAULT_CHECK_TOLERANCE_M: f32 = 0.05;
+/// How far from a lane's ends its aisle starts, metres: the lane's centre
+/// line runs on into the headland, where turn-around approaches cross it.
+const AISLE_END_M: f32 = 4.0;
 /// Curvature above which a motion counts as a turn, 1/m (radius under 8 m).
 const TURN_CURVATURE: f32 = 0.125;
 
@@ -186,7 +189,7 @@ pub fn check(graph: &NavGraph, plans: &[RobotPlan], params: &CheckParams) -> Vec
                     out.push(Conflict { kind: ConflictKind::WaitInTurn, robots: vec![plan.robot.clone()], t_s: a.t, at: [a.x, a.y] });
                 }
                 let at_rest = plan.rests.iter().any(|r| (r.x - a.x).hypot(r.y - a.y) < 0.3);
-                if !at_rest && aisle_at(&aisles, [a.x, a.y], 1.0).is_some() {
+                if !at_rest && aisle_at(&aisles, [a.x, a.y], AISLE_END_M).is_some() {
                     out.push(Conflict { kind: ConflictKind::WaitInAisle, robots: vec![plan.robot.clone()], t_s: a.t, at: [a.x, a.y] });
                 }
             }
@@ -219,7 +222,7 @@ pub fn check(graph: &NavGraph, plans: &[RobotPlan], params: &CheckParams) -> Vec
             let next = state_at(plan, t + params.step_s, &mut ahead[i]);
             let v = [next[0] - pos[i][0], next[1] - pos[i][1]];
             lane[i] = if v[0].hypot(v[1]) > 1e-4 {
-                aisle_at(&aisles, [pos[i][0], pos[i][1]], 0.5).map(|(k, tan)| (k, (v[0] * tan.cos() + v[1] * tan.sin()).signum()))
+                aisle_at(&aisles, [pos[i][0], pos[i][1]], AISLE_END_M).map(|(k, tan)| (k, (v[0] * tan.cos() + v[1] * tan.sin()).signum()))
             } else {
                 None
             };

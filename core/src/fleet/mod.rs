@@ -670,18 +670,31 @@ impl FleetPlanner {
         Ok(())
     }
 
-    /// Robots whose start lies on another's independent path first (Kahn's
-    /// order on "must leave before"), then longer independent times first.
+    /// Kahn's order on "must go before": a robot whose start lies on
+    /// another's independent path goes before it, a robot whose final goal
+    /// lies on another's path after it; ties and cycles by longer
+    /// independent time first.
     fn initial_order(&self, req: &FleetRequest, indep: &[RobotPlan]) -> Vec<usize> {
         let n = req.robots.len();
         let mut before: Vec<Vec<usize>> = vec![Vec::new(); n];
         let mut indeg = vec![0usize; n];
+        let near = |path: &[TimedPose], q: Pose| path.iter().any(|p| (p.x - q.x).hypot(p.y - q.y) < self.min_spacing_m());
         for i in 0..n {
             let s = req.robots[i].start;
+            let goal = indep[i].rests.last().copied().unwrap_or(s);
             for j in 0..n {
-                if i != j && indep[j].path.iter().any(|p| (p.x - s.x).hypot(p.y - s.y) < self.separation) {
+                if i == j {
+                    continue;
+                }
+                // i stands on j's way: i leaves first.
+                if near(&indep[j].path, s) {
                     before[i].push(j);
                     indeg[j] += 1;
+                }
+                // i parks on j's way: j passes first.
+                if near(&indep[j].path, goal) {
+                    before[j].push(i);
+                    indeg[i] += 1;
                 }
             }
         }

@@ -10,24 +10,17 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use orchard_core::fleet::{check, CheckParams, FleetParams, FleetPlanner, FleetRequest, RobotSpec};
-use orchard_core::graph::{build, GraphParams, NodeKind, Pose, VehicleProfile};
+use orchard_core::graph::{GraphParams, NodeKind, Pose, VehicleProfile};
 use orchard_core::route::{Goal, Router};
-use orchard_core::rows::{find_rows, RowParams, RowTree};
-use orchard_core::semantic::{CellState, Occupancy};
+use orchard_core::rows::RowParams;
 use orchard_core::synth::{generate_scene, Family, SceneParams};
 use rand::{RngExt as _, SeedableRng as _};
 
 fn router(vehicle: VehicleProfile) -> Router {
     let scene = generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, 11) }).expect("scene");
-    let t = scene.traversable(0.1);
-    let g = &t.grid;
-    let cells = t.cells.iter().flat_map(|r| r.bytes().map(|b| if b == b'1' { CellState::Free } else { CellState::Occupied })).collect();
-    let grid = Occupancy::from_cells(g.origin, g.cell_m, g.cols, g.rows, cells, Vec::new()).expect("grid");
-    let trees: Vec<RowTree> = scene.trees.iter().map(|t| RowTree { id: t.id, xy: t.trunk, crown_diameter_m: t.crown_diameter_m }).collect();
-    let rows = find_rows(&trees, Some(&grid), &RowParams::default()).expect("rows");
-    let graph = build(&rows, &trees, Some(&grid), [0.0; 3], &GraphParams { vehicle, ..GraphParams::default() }).expect("graph");
-    eprintln!("{} trees, {} rows, {} nodes, {} edges", scene.trees.len(), rows.rows.len(), graph.nodes.len(), graph.edges.len());
-    Router::new(graph)
+    let nav = scene.truth_nav(0.1, &RowParams::default(), &GraphParams { vehicle, ..GraphParams::default() }).expect("graph");
+    eprintln!("{} trees, {} rows, {} nodes, {} edges", scene.trees.len(), nav.rows.rows.len(), nav.graph.nodes.len(), nav.graph.edges.len());
+    Router::new(nav.graph)
 }
 
 /// `n` robots on distinct access points (starts and goals each a separation apart).

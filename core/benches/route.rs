@@ -12,9 +12,9 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use orchard_core::graph::{build, dubins::wrap, GraphParams, NavGraph, NodeKind, Pose, VehicleProfile};
+use orchard_core::graph::{dubins::wrap, GraphParams, NavGraph, NodeKind, Pose, VehicleProfile};
 use orchard_core::route::{Goal, RouteQuery, Router};
-use orchard_core::rows::{find_rows, RowParams, RowTree};
+use orchard_core::rows::RowParams;
 use orchard_core::semantic::{CellState, Occupancy};
 use orchard_core::synth::{generate_scene, Family, Scene, SceneParams};
 use rand::{RngExt as _, SeedableRng as _};
@@ -28,13 +28,8 @@ struct Setup {
 
 fn setup(vehicle: VehicleProfile) -> Setup {
     let scene = generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, 11) }).expect("scene");
-    let t = scene.traversable(0.1);
-    let g = &t.grid;
-    let cells = t.cells.iter().flat_map(|r| r.bytes().map(|b| if b == b'1' { CellState::Free } else { CellState::Occupied })).collect();
-    let grid = Occupancy::from_cells(g.origin, g.cell_m, g.cols, g.rows, cells, Vec::new()).expect("grid");
-    let trees: Vec<RowTree> = scene.trees.iter().map(|t| RowTree { id: t.id, xy: t.trunk, crown_diameter_m: t.crown_diameter_m }).collect();
-    let rows = find_rows(&trees, Some(&grid), &RowParams::default()).expect("rows");
-    let graph = build(&rows, &trees, Some(&grid), [0.0; 3], &GraphParams { vehicle, ..GraphParams::default() }).expect("graph");
+    let nav = scene.truth_nav(0.1, &RowParams::default(), &GraphParams { vehicle, ..GraphParams::default() }).expect("graph");
+    let (grid, rows, graph) = (nav.grid, nav.rows, nav.graph);
     let access: Vec<Pose> = graph.nodes.iter().filter(|n| n.kind == NodeKind::Access).map(|n| n.pose).collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     let queries = (0..500)

@@ -37,11 +37,16 @@
 //!    ignoring other robots (a backward Dijkstra at the robot's speed). The
 //!    final goal must be free for ever after arrival (the robot parks);
 //!    intermediate goals for the dwell time.
-//! 4. Priorities: robots whose start lies on another's independent route
-//!    go first (they must move out of the way); then longer routes first.
-//!    Robots not yet planned hold their start cells for ever. When a robot
-//!    finds no plan it moves to the front and all are planned again, up to
-//!    [`FleetParams::max_attempts`] times.
+//! 4. Priorities: Kahn's order on "must go before" from the independent
+//!    routes (a robot standing on another's way goes first, one parking on
+//!    another's way goes after it), ties by longer routes first. Robots not
+//!    yet planned hold their start cells (briefly in the first half of the
+//!    orders tried, for ever in the second). When robots find no plan, the
+//!    next order moves each just before the first robot planned ahead of it
+//!    that parks on its way, with the robots whose starts lie on its way
+//!    just before it (or, without such robots, to the front). Robots ahead
+//!    of the first change keep their plans, so a new order costs only the
+//!    searches behind it. Up to [`FleetParams::max_attempts`] orders.
 //!
 //! # Notes
 //! Prioritised planning is fast (each robot is one single-agent search) but
@@ -57,7 +62,7 @@ mod check;
 mod search;
 mod space;
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 use thiserror::Error;
 
@@ -65,7 +70,7 @@ use crate::graph::{NodeKind, Pose};
 use crate::route::{End, Goal, RouteError, Router};
 
 pub use check::{check, CheckParams, Conflict, ConflictKind, DEFAULT_CHECK_STEP_S, DEFAULT_CHECK_TOLERANCE_M};
-use search::{Leg, LegEnd, LegStart, Searcher};
+use search::{Ctx, Found, Leg, LegEnd, LegStart, Searcher};
 use space::{CellGrid, Sweep, Table};
 
 /// Default cell of the reservation grid, metres.
@@ -284,21 +289,23 @@ pub enum FleetError {
         separation_m: f32,
     },
     /// No priority order gave these robots a plan.
-    #[error("no conflict-free plan found for robots {} after {attempts} priority orders", names(.robots))]
+    #[error("no conflict-free plan found after {attempts} priority orders; in the last: {}", describe(.robots))]
     NoPlan {
-        /// The robots left without a plan in the last order tried.
-        robots: Vec<String>,
+        /// The robots left without a plan in the last order tried, and why.
+        robots: Vec<RobotIssue>,
         /// Orders tried.
         attempts: u32,
     },
 }
 
-fn names(v: &[String]) -> String {
-    v.iter().map(|r| format!("`{r}`")).collect::<Vec<_>>().join(", ")
-}
-
+/// The first few issues in words (all of them are in the error's fields).
 fn describe(v: &[RobotIssue]) -> String {
-    v.iter().map(|i| format!("robot `{}`: {}", i.robot, i.reason)).collect::<Vec<_>>().join("; ")
+    const SHOWN: usize = 8;
+    let mut s = v.iter().take(SHOWN).map(|i| format!("robot `{}`: {}", i.robot, i.reason)).collect::<Vec<_>>().join("; ");
+    if v.len() > SHOWN {
+        s.push_str(&format!("; and {} more robots", v.len() - SHOWN));
+    }
+    s
 }
 
 impl FleetError {
@@ -307,9 +314,8 @@ impl FleetError {
     pub fn robots(&self) -> Vec<String> {
         match self {
             Self::Invalid(_) | Self::TooManyRobots { .. } => Vec::new(),
-            Self::Robots(v) => v.iter().map(|i| i.robot.clone()).collect(),
+            Self::Robots(v) | Self::NoPlan { robots: v, .. } => v.iter().map(|i| i.robot.clone()).collect(),
             Self::SameStart { a, b, .. } | Self::SameGoal { a, b, .. } => vec![a.clone(), b.clone()],
-            Self::NoPlan { robots, .. } => robots.clone(),
         }
     }
 }
@@ -520,14 +526,41 @@ impl FleetPlanner {
     /// As [`FleetPlanner::plan`], for bad requests and unreachable goals.
     pub fn independent(&self, router: &Router, req: &FleetRequest) -> Result<Vec<RobotPlan>, FleetError> {
         let legs = self.prepare(router, req)?;
+        let ctxs = self.contexts(router, req, &legs)?;
+        Ok(self.alone(router, req, &ctxs)?.0)
+    }
+
+    /// Every robot's leg contexts (joins, heuristics), or what is wrong with
+    /// the robots that have none.
+    fn contexts(&self, router: &Router, req: &FleetRequest, legs: &[Vec<Leg>]) -> Result<Vec<Vec<Ctx>>, FleetError> {
         let table = Table::new(self.grid.len());
         let mut issues = Vec::new();
-        let mut out = Vec::new();
+        let mut out = Vec::with_capacity(req.robots.len());
         for (i, r) in req.robots.iter().enumerate() {
             #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
             let me = i as u32;
-            match Searcher::new(self, router, &table, me, r).plan(&legs[i]) {
-                Ok(p) => out.push(p.into_plan(r, 0.0)),
+            match Searcher::new(self, router, &table, me, r).contexts(&legs[i]) {
+                Ok(c) => out.push(c),
+                Err(reason) => issues.push(RobotIssue { robot: r.id.clone(), reason }),
+            }
+        }
+        if issues.is_empty() { Ok(out) } else { Err(FleetError::Robots(issues)) }
+    }
+
+    /// Every robot planned alone on an empty table, with the cells of its
+    /// plan (sorted).
+    fn alone(&self, router: &Router, req: &FleetRequest, ctxs: &[Vec<Ctx>]) -> Result<(Vec<RobotPlan>, Vec<Vec<u32>>), FleetError> {
+        let table = Table::new(self.grid.len());
+        let mut issues = Vec::new();
+        let (mut out, mut cells) = (Vec::new(), Vec::new());
+        for (i, r) in req.robots.iter().enumerate() {
+            #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
+            let me = i as u32;
+            match Searcher::new(self, router, &table, me, r).plan(&ctxs[i]) {
+                Ok(p) => {
+                    cells.push(p.cells(self));
+                    out.push(p.into_plan(r, 0.0));
+                }
                 Err(reason) => issues.push(RobotIssue { robot: r.id.clone(), reason }),
             }
         }
@@ -535,7 +568,7 @@ impl FleetPlanner {
             for p in &mut out {
                 p.independent_s = p.total_time_s;
             }
-            Ok(out)
+            Ok((out, cells))
         } else {
             Err(FleetError::Robots(issues))
         }
@@ -554,8 +587,9 @@ impl FleetPlanner {
         if router.graph().nodes.len() != self.node_cells.len() || router.graph().edges.len() != self.edge_sweeps.len() {
             return Err(FleetError::Invalid("the fleet planner was prepared for another graph".to_owned()));
         }
-        let indep = self.independent(router, req)?;
         let legs = self.prepare(router, req)?;
+        let ctxs = self.contexts(router, req, &legs)?;
+        let (indep, route_cells) = self.alone(router, req, &ctxs)?;
         let n = req.robots.len();
         if req.moving.len() > MAX_ROBOTS {
             return Err(FleetError::Invalid(format!("{} moving robots; at most {MAX_ROBOTS}", req.moving.len())));
@@ -568,9 +602,14 @@ impl FleetPlanner {
         }
         let start_cells: Vec<Vec<u32>> = req.robots.iter().map(|r| self.grid.disc_cells([r.start.x, r.start.y])).collect();
         let mut order = self.initial_order(req, &indep);
+        let mut tried: HashSet<Vec<usize>> = HashSet::new();
+        // The previous order, its plans and its start rule: robots in the
+        // common prefix of two orders get the same plans, so they are kept.
+        let mut prev: Option<(Vec<usize>, Vec<Option<Found>>, bool)> = None;
         let mut attempts = 0;
         loop {
             attempts += 1;
+            tried.insert(order.clone());
             let mut table = base.clone();
             // Early orders let robots planned first drive through the start
             // of one not yet planned once it could have left (it must then
@@ -585,32 +624,41 @@ impl FleetPlanner {
                     table.reserve(c, 0.0, until, me);
                 }
             }
-            let mut plans: Vec<Option<RobotPlan>> = vec![None; n];
+            let (mut kept, keep) = match prev.take() {
+                Some((o, f, s)) if s == soft => {
+                    let keep = o.iter().zip(&order).take_while(|&(a, b)| a == b && f[*a].is_some()).count();
+                    (f, keep)
+                }
+                _ => (Vec::new(), 0),
+            };
+            let mut found: Vec<Option<Found>> = vec![None; n];
             let mut failed = Vec::new();
-            for &i in &order {
+            for (k, &i) in order.iter().enumerate() {
                 let r = &req.robots[i];
                 #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
                 let me = i as u32;
-                match Searcher::new(self, router, &table, me, r).plan(&legs[i]) {
-                    Ok(found) => {
+                let result = match kept.get_mut(i).and_then(Option::take).filter(|_| k < keep) {
+                    Some(f) => Ok(f),
+                    None => Searcher::new(self, router, &table, me, r).plan(&ctxs[i]),
+                };
+                match result {
+                    Ok(f) => {
                         table.release(start_cells[i].iter().copied(), me);
-                        found.reserve(&mut table, me, self);
-                        plans[i] = Some(found.into_plan(r, indep[i].total_time_s));
+                        f.reserve(&mut table, me, self);
+                        found[i] = Some(f);
                     }
-                    Err(_) => failed.push(i),
+                    Err(reason) => failed.push((i, reason)),
                 }
             }
             if failed.is_empty() {
-                let plans: Vec<RobotPlan> = plans.into_iter().flatten().collect();
+                let plans: Vec<RobotPlan> = found.into_iter().zip(&req.robots).zip(&indep).filter_map(|((f, r), ind)| Some(f?.into_plan(r, ind.total_time_s))).collect();
                 return Ok(summarise(plans, req, attempts, order.iter().map(|&i| req.robots[i].id.clone()).collect()));
             }
             if attempts >= self.params.max_attempts {
-                return Err(FleetError::NoPlan { robots: failed.iter().map(|&i| req.robots[i].id.clone()).collect(), attempts });
+                return Err(FleetError::NoPlan { robots: failed.into_iter().map(|(i, reason)| RobotIssue { robot: req.robots[i].id.clone(), reason }).collect(), attempts });
             }
-            // The failed robots go first, in their old relative order.
-            let mut next: Vec<usize> = failed.clone();
-            next.extend(order.iter().copied().filter(|i| !failed.contains(i)));
-            order = next;
+            let next = reorder(&order, &failed, &found, &route_cells, &start_cells, &tried);
+            prev = Some((std::mem::replace(&mut order, next), found, soft));
         }
     }
 
@@ -712,6 +760,34 @@ impl FleetPlanner {
         }
         order
     }
+}
+
+/// The next priority order after the robots `failed` found no plan in
+/// `order`. A failed robot goes just before the first robot planned ahead
+/// of it that parks on its way alone (`route` cells), and the robots
+/// behind it whose start lies on that way go just before it; with neither,
+/// it goes to the front. An order already tried falls back to "to the
+/// front".
+fn reorder(order: &[usize], failed: &[(usize, String)], found: &[Option<Found>], route: &[Vec<u32>], start: &[Vec<u32>], tried: &HashSet<Vec<usize>>) -> Vec<usize> {
+    let mut next = order.to_vec();
+    for &(i, _) in failed {
+        let on_way = |cells: &[u32]| cells.iter().any(|c| route[i].binary_search(c).is_ok());
+        let Some(pi) = next.iter().position(|&x| x == i) else { continue };
+        let anchor = next[..pi].iter().copied().find(|&j| found[j].as_ref().is_some_and(|f| on_way(f.parked_cells())));
+        let starters: Vec<usize> = next[pi + 1..].iter().copied().filter(|&j| on_way(&start[j])).collect();
+        let mut cand: Vec<usize> = next.iter().copied().filter(|&x| x != i && !starters.contains(&x)).collect();
+        let at = match anchor {
+            Some(j) => cand.iter().position(|&x| x == j).unwrap_or(0),
+            None if !starters.is_empty() => next[..pi].iter().filter(|x| !starters.contains(x)).count(),
+            None => 0,
+        };
+        cand.splice(at..at, starters.iter().copied().chain(std::iter::once(i)));
+        if tried.contains(&cand) {
+            cand = std::iter::once(i).chain(next.iter().copied().filter(|&x| x != i)).collect();
+        }
+        next = cand;
+    }
+    next
 }
 
 /// A total order key for finite times.

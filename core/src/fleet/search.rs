@@ -2,8 +2,10 @@
 //! macro steps that drive from one wait place to the next without stopping
 //! (see the module docs of [`super`]).
 
+use std::cell::RefCell;
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
+use std::rc::Rc;
 
 use crate::graph::{Piece, Pose};
 use crate::route::{End, Join, Router, JOIN_RADIUS_M};
@@ -75,8 +77,25 @@ pub(super) struct Found {
     edge_sweeps_len: usize,
 }
 
-/// Per-leg context.
-struct Ctx {
+/// A macro step: motions driven without stopping from one place to the
+/// next, with the cells they sweep as offsets from the departure.
+#[derive(Debug)]
+struct Macro {
+    motions: Vec<Motion>,
+    dest: u32,
+    /// It ends at the leg's goal.
+    terminal: bool,
+    /// `(cell, enter, leave)` from the departure, one per cell (a cell swept
+    /// twice is held from its first entry to its last exit).
+    entries: Vec<(u32, f64, f64)>,
+    /// Driving time, seconds.
+    duration: f64,
+}
+
+/// Per-leg context: joins, the heuristic, and the macros found so far
+/// (they depend on the leg and the robot's speed, never on other robots,
+/// so a leg's context serves every priority order).
+pub(super) struct Ctx {
     start_place: u32,
     start_pose: Pose,
     start_cells: Vec<u32>,
@@ -89,6 +108,7 @@ struct Ctx {
     direct: Option<(Vec<Piece>, Sweep)>,
     h: Vec<f64>,
     last: bool,
+    macros: RefCell<HashMap<u32, Rc<[Macro]>>>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -112,7 +132,6 @@ pub(super) struct Searcher<'a> {
     speed: f32,
     n: u32,
     busy: Vec<(f64, f64)>,
-    entries: Vec<(u32, f64, f64)>,
     forbidden: Vec<(f64, f64)>,
 }
 
@@ -120,7 +139,7 @@ impl<'a> Searcher<'a> {
     pub(super) fn new(fp: &'a FleetPlanner, router: &'a Router, table: &'a Table, me: u32, spec: &'a RobotSpec) -> Self {
         #[expect(clippy::cast_possible_truncation, reason = "node counts fit u32")]
         let n = router.graph().nodes.len() as u32;
-        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new(), entries: Vec::new(), forbidden: Vec::new() }
+        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new(), forbidden: Vec::new() }
     }
 
     fn s_place(&self) -> u32 {
@@ -139,20 +158,24 @@ impl<'a> Searcher<'a> {
         self.router.graph().vehicle.aisle_speed_mps.min(self.speed)
     }
 
+    /// The contexts of a robot's legs.
+    pub(super) fn contexts(&self, legs: &[Leg]) -> Result<Vec<Ctx>, String> {
+        legs.iter().map(|leg| self.context(leg)).collect()
+    }
+
     /// Plans all legs in turn.
-    pub(super) fn plan(&mut self, legs: &[Leg]) -> Result<Found, String> {
+    pub(super) fn plan(&mut self, ctxs: &[Ctx]) -> Result<Found, String> {
         let mut events = Vec::new();
         let mut arrivals = Vec::new();
         let mut poses = Vec::new();
         let mut t = self.spec.earliest_start_s;
         let mut from = 0.0;
-        for (k, leg) in legs.iter().enumerate() {
-            let ctx = self.context(leg)?;
-            let (mut evs, arrival, pose) = self.search(&ctx, from, t).map_err(|e| format!("goal {k}: {e}"))?;
+        for (k, ctx) in ctxs.iter().enumerate() {
+            let (mut evs, arrival, pose) = self.search(ctx, from, t).map_err(|e| format!("goal {k}: {e}"))?;
             events.append(&mut evs);
             arrivals.push(arrival);
             poses.push(pose);
-            from = arrival + if leg.last { 0.0 } else { self.spec.dwell_s };
+            from = arrival + if ctx.last { 0.0 } else { self.spec.dwell_s };
             t = from;
         }
         Ok(Found { events, goal_arrivals: arrivals, goal_poses: poses, rate: self.router.graph().vehicle.pivot_rate_rad_s, edge_sweeps_len: self.fp.edge_sweeps.len() })
@@ -208,7 +231,21 @@ impl<'a> Searcher<'a> {
             #[expect(clippy::cast_possible_truncation, reason = "few joins")]
             goal_join_at.entry(j.node).or_default().push(k as u32);
         }
-        let mut ctx = Ctx { start_place, start_pose, start_cells, goal_pose, goal_cells, goal_nodes, start_joins, goal_joins, goal_join_at, direct, h: Vec::new(), last: leg.last };
+        let mut ctx = Ctx {
+            start_place,
+            start_pose,
+            start_cells,
+            goal_pose,
+            goal_cells,
+            goal_nodes,
+            start_joins,
+            goal_joins,
+            goal_join_at,
+            direct,
+            h: Vec::new(),
+            last: leg.last,
+            macros: RefCell::new(HashMap::new()),
+        };
         ctx.h = self.heuristic(&ctx);
         let reachable = match leg.start {
             LegStart::Pose(_) => ctx.start_joins.iter().any(|(j, _)| ctx.h[j.node as usize].is_finite()) || ctx.direct.is_some(),
@@ -336,24 +373,17 @@ impl<'a> Searcher<'a> {
         v
     }
 
-    /// Earliest departure in `[t, latest]` for which the macro `motions`
-    /// (ending, if `park` is given, by standing at `dest` for that long)
-    /// meets no other robot. Returns it and the macro's duration.
-    fn earliest(&mut self, ctx: &Ctx, motions: &[Motion], park: Option<(u32, f64)>, t: f64, latest: f64) -> Option<(f64, f64)> {
-        let mut entries = std::mem::take(&mut self.entries);
-        entries.clear();
-        let mut tau = 0.0;
-        for &m in motions {
-            let (sw, v, _) = self.motion(ctx, m);
-            entries.extend(sw.offsets(v).map(|(c, a, b)| (c, tau + a, tau + b)));
-            tau += sw.duration(v);
-        }
-        if let Some((dest, stay)) = park {
-            entries.extend(self.place_cells(ctx, dest).iter().map(|&c| (c, tau, tau + stay)));
-        }
+    /// Earliest departure in `[t, latest]` for which the macro `mac`
+    /// (ending, if `park` is given, by standing at its destination for that
+    /// long) meets no other robot.
+    fn earliest(&mut self, ctx: &Ctx, mac: &Macro, park: Option<f64>, t: f64, latest: f64) -> Option<f64> {
         let mut forbidden = std::mem::take(&mut self.forbidden);
         forbidden.clear();
-        for &(c, a, b) in &entries {
+        let tau = mac.duration;
+        let park_cells = park.map_or(&[][..], |_| self.place_cells(ctx, mac.dest));
+        let stay = park.unwrap_or(0.0);
+        let parked = park_cells.iter().map(|&c| (c, tau, tau + stay));
+        for (c, a, b) in mac.entries.iter().copied().chain(parked) {
             for h in self.table.holds(c, self.me) {
                 let (lo, hi) = (h.t0 - b - TIME_MARGIN_S, h.t1 - a + TIME_MARGIN_S);
                 if hi > t && lo <= latest {
@@ -371,9 +401,80 @@ impl<'a> Searcher<'a> {
                 cand = hi;
             }
         }
-        self.entries = entries;
         self.forbidden = forbidden;
-        (cand <= latest && cand.is_finite()).then_some((cand, tau))
+        (cand <= latest && cand.is_finite()).then_some(cand)
+    }
+
+    /// The macros leaving `place`: depth-first through places where the
+    /// robot may not stop, to the next wait place or the goal. Found once
+    /// per leg and place.
+    fn macros(&self, ctx: &Ctx, place: u32) -> Rc<[Macro]> {
+        if let Some(m) = ctx.macros.borrow().get(&place) {
+            return Rc::clone(m);
+        }
+        let mut found: Vec<Macro> = Vec::new();
+        let mut path: Vec<Motion> = Vec::new();
+        let mut stack: Vec<(u32, usize)> = Vec::new();
+        let mut outs: Vec<Vec<Motion>> = vec![Vec::new()];
+        self.motions_from(ctx, place, &mut outs[0]);
+        stack.push((place, 0));
+        while let Some(depth) = stack.len().checked_sub(1) {
+            let k = stack[depth].1;
+            if k >= outs[depth].len() {
+                stack.pop();
+                path.pop();
+                continue;
+            }
+            let m = outs[depth][k];
+            stack[depth].1 += 1;
+            let (_, _, x) = self.motion(ctx, m);
+            if x < self.n && !ctx.h[x as usize].is_finite() {
+                continue;
+            }
+            path.push(m);
+            if self.is_goal(ctx, x) {
+                found.push(self.make_macro(ctx, &path, x, true));
+            }
+            let stop = x >= self.n || self.wait_ok(ctx, x);
+            if stop && x < self.n {
+                found.push(self.make_macro(ctx, &path, x, false));
+            }
+            if stop || path.len() >= MAX_MACRO_EDGES {
+                path.pop();
+                continue;
+            }
+            if outs.len() <= depth + 1 {
+                outs.push(Vec::new());
+            }
+            let mut next = std::mem::take(&mut outs[depth + 1]);
+            self.motions_from(ctx, x, &mut next);
+            outs[depth + 1] = next;
+            stack.push((x, 0));
+        }
+        let found: Rc<[Macro]> = found.into();
+        ctx.macros.borrow_mut().insert(place, Rc::clone(&found));
+        found
+    }
+
+    fn make_macro(&self, ctx: &Ctx, motions: &[Motion], dest: u32, terminal: bool) -> Macro {
+        let mut entries: Vec<(u32, f64, f64)> = Vec::new();
+        let mut tau = 0.0;
+        for &m in motions {
+            let (sw, v, _) = self.motion(ctx, m);
+            entries.extend(sw.offsets(v).map(|(c, a, b)| (c, tau + a, tau + b)));
+            tau += sw.duration(v);
+        }
+        entries.sort_unstable_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)));
+        entries.dedup_by(|later, first| {
+            if later.0 == first.0 {
+                first.1 = first.1.min(later.1);
+                first.2 = first.2.max(later.2);
+                true
+            } else {
+                false
+            }
+        });
+        Macro { motions: motions.to_vec(), dest, terminal, entries, duration: tau }
     }
 
     /// SIPP from the leg's start (standing there since `since`, free to
@@ -387,7 +488,7 @@ impl<'a> Searcher<'a> {
             return Err("another robot holds the start at that time".to_owned());
         };
         let mut states: Vec<State> = Vec::new();
-        let mut macros: Vec<Vec<Motion>> = Vec::new();
+        let mut macros: Vec<(Rc<[Macro]>, usize)> = Vec::new();
         let mut best: HashMap<(u32, u32), f64> = HashMap::new();
         let mut open: BinaryHeap<Reverse<(i64, u32)>> = BinaryHeap::new();
         #[expect(clippy::cast_possible_truncation, reason = "bounded by max_states")]
@@ -397,10 +498,6 @@ impl<'a> Searcher<'a> {
         };
         push(&mut states, &mut open, State { place: ctx.start_place, iv: iv0 as u32, g: t, parent: u32::MAX, depart: 0.0, mac: u32::MAX, terminal: false }, 0.0);
         let mut found = None;
-        let mut stack: Vec<(u32, usize)> = Vec::new();
-        let mut path: Vec<Motion> = Vec::new();
-        let mut outs: Vec<Vec<Motion>> = Vec::new();
-        let mut emits: Vec<(Vec<Motion>, u32, bool)> = Vec::new();
         while let Some(Reverse((_, si))) = open.pop() {
             let s = states[si as usize];
             if s.terminal {
@@ -416,65 +513,23 @@ impl<'a> Searcher<'a> {
             let ivs = self.intervals(ctx, s.place, &mut cache);
             let hi = ivs.get(s.iv as usize).map_or(s.g, |iv| iv.1);
             let latest = if self.wait_ok(ctx, s.place) { hi.min(horizon) } else { s.g };
-            // Macros: depth-first through places where the robot may not stop.
-            emits.clear();
-            path.clear();
-            stack.clear();
-            outs.clear();
-            outs.push(Vec::new());
-            self.motions_from(ctx, s.place, &mut outs[0]);
-            stack.push((s.place, 0));
-            while let Some(depth) = stack.len().checked_sub(1) {
-                let k = stack[depth].1;
-                if k >= outs[depth].len() {
-                    stack.pop();
-                    path.pop();
-                    continue;
-                }
-                let m = outs[depth][k];
-                stack[depth].1 += 1;
-                let (_, _, x) = self.motion(ctx, m);
-                if x < self.n && !ctx.h[x as usize].is_finite() {
-                    continue;
-                }
-                path.push(m);
-                let goal = self.is_goal(ctx, x);
-                if goal {
-                    emits.push((path.clone(), x, true));
-                }
-                let stop = x >= self.n || self.wait_ok(ctx, x);
-                if stop && x < self.n {
-                    emits.push((path.clone(), x, false));
-                }
-                if stop || path.len() >= MAX_MACRO_EDGES {
-                    path.pop();
-                    continue;
-                }
-                if outs.len() <= depth + 1 {
-                    outs.push(Vec::new());
-                }
-                let mut next = std::mem::take(&mut outs[depth + 1]);
-                self.motions_from(ctx, x, &mut next);
-                outs[depth + 1] = next;
-                stack.push((x, 0));
-            }
-            let emitted = std::mem::take(&mut emits);
-            for (motions, dest, terminal) in &emitted {
-                let (dest, terminal) = (*dest, *terminal);
-                if terminal {
+            let macs = self.macros(ctx, s.place);
+            for (k, mac) in macs.iter().enumerate() {
+                let (dest, dur) = (mac.dest, mac.duration);
+                if mac.terminal {
                     let stay = if ctx.last { f64::INFINITY } else { self.spec.dwell_s };
-                    if let Some((td, dur)) = self.earliest(ctx, motions, Some((dest, stay)), s.g, latest) {
+                    if let Some(td) = self.earliest(ctx, mac, Some(stay), s.g, latest) {
                         #[expect(clippy::cast_possible_truncation, reason = "bounded by max_states")]
-                        let mac = macros.len() as u32;
-                        macros.push(motions.clone());
-                        push(&mut states, &mut open, State { place: dest, iv: u32::MAX, g: td + dur, parent: si, depart: td, mac, terminal: true }, 0.0);
+                        let mac_id = macros.len() as u32;
+                        macros.push((Rc::clone(&macs), k));
+                        push(&mut states, &mut open, State { place: dest, iv: u32::MAX, g: td + dur, parent: si, depart: td, mac: mac_id, terminal: true }, 0.0);
                     }
                     continue;
                 }
                 let dest_ivs = self.intervals(ctx, dest, &mut cache);
                 let mut tmin = s.g;
                 while tmin <= latest {
-                    let Some((td, dur)) = self.earliest(ctx, motions, None, tmin, latest) else { break };
+                    let Some(td) = self.earliest(ctx, mac, None, tmin, latest) else { break };
                     let arrive = td + dur;
                     let Some(j) = dest_ivs.iter().position(|&(lo, hi)| lo <= arrive + 1e-6 && arrive < hi) else { break };
                     #[expect(clippy::cast_possible_truncation, reason = "interval counts are small")]
@@ -482,10 +537,10 @@ impl<'a> Searcher<'a> {
                     if best.get(&key).is_none_or(|&g| arrive < g - 1e-9) {
                         best.insert(key, arrive);
                         #[expect(clippy::cast_possible_truncation, reason = "bounded by max_states")]
-                        let mac = macros.len() as u32;
-                        macros.push(motions.clone());
+                        let mac_id = macros.len() as u32;
+                        macros.push((Rc::clone(&macs), k));
                         let h = self.h_of(ctx, dest);
-                        push(&mut states, &mut open, State { place: dest, iv: key.1, g: arrive, parent: si, depart: td, mac, terminal: false }, h);
+                        push(&mut states, &mut open, State { place: dest, iv: key.1, g: arrive, parent: si, depart: td, mac: mac_id, terminal: false }, h);
                     }
                     if !self.wait_ok(ctx, s.place) || !dest_ivs[j].1.is_finite() {
                         break;
@@ -493,7 +548,6 @@ impl<'a> Searcher<'a> {
                     tmin = dest_ivs[j].1 - dur + 1e-6;
                 }
             }
-            emits = emitted;
         }
         let Some(goal) = found else {
             return Err("no conflict-free way to the goal".to_owned());
@@ -502,7 +556,7 @@ impl<'a> Searcher<'a> {
     }
 
     /// Turns the state chain ending at `goal` into events.
-    fn events(&self, ctx: &Ctx, states: &[State], macros: &[Vec<Motion>], goal: u32, since: f64, t: f64) -> (Vec<Event>, f64, Pose) {
+    fn events(&self, ctx: &Ctx, states: &[State], macros: &[(Rc<[Macro]>, usize)], goal: u32, since: f64, t: f64) -> (Vec<Event>, f64, Pose) {
         let mut chain = Vec::new();
         let mut i = goal;
         while i != u32::MAX {
@@ -527,7 +581,8 @@ impl<'a> Searcher<'a> {
             }
             let mut depart = s.depart;
             let mut from_pose = pose;
-            for &m in &macros[s.mac as usize] {
+            let (set, k) = &macros[s.mac as usize];
+            for &m in &set[*k].motions {
                 let (sw, v, to) = self.motion(ctx, m);
                 let (pieces, sweep) = match m {
                     Motion::Edge(e) => (g.edges[e as usize].geometry.clone(), SweepRef::Edge(e)),
@@ -551,6 +606,29 @@ impl<'a> Searcher<'a> {
 }
 
 impl Found {
+    /// Every cell the plan touches, sorted.
+    pub(super) fn cells(&self, planner: &FleetPlanner) -> Vec<u32> {
+        let mut v = Vec::new();
+        for ev in &self.events {
+            match ev {
+                Event::Stand { cells, .. } => v.extend_from_slice(cells),
+                Event::Move { sweep: SweepRef::Edge(e), .. } => v.extend(planner.edge_sweeps[*e as usize].spans.iter().map(|s| s.cell)),
+                Event::Move { sweep: SweepRef::Owned(sw), .. } => v.extend(sw.spans.iter().map(|s| s.cell)),
+            }
+        }
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    /// The cells where the robot parks for good (none if it does not).
+    pub(super) fn parked_cells(&self) -> &[u32] {
+        match self.events.last() {
+            Some(Event::Stand { cells, until, .. }) if until.is_infinite() => cells,
+            _ => &[],
+        }
+    }
+
     /// Writes the plan into the reservation table.
     pub(super) fn reserve(&self, table: &mut Table, me: u32, planner: &FleetPlanner) {
         debug_assert_eq!(self.edge_sweeps_len, planner.edge_sweeps.len());

@@ -208,29 +208,44 @@ pub(super) struct Hold {
 }
 
 /// Who holds which cell when.
+///
+/// Most cells are never held, so a cell keeps only an index into the list
+/// of hold lists (0: the empty list); a fresh table is one zeroed array and
+/// a copy is two memcpys' worth.
 #[derive(Debug, Clone)]
 pub(super) struct Table {
-    cells: Vec<Vec<Hold>>,
+    slot: Vec<u32>,
+    lists: Vec<Vec<Hold>>,
 }
 
 impl Table {
     pub(super) fn new(n: usize) -> Self {
-        Self { cells: vec![Vec::new(); n] }
+        Self { slot: vec![0; n], lists: vec![Vec::new()] }
     }
 
     pub(super) fn reserve(&mut self, cell: u32, t0: f64, t1: f64, robot: u32) {
-        self.cells[cell as usize].push(Hold { t0, t1, robot });
+        let slot = &mut self.slot[cell as usize];
+        if *slot == 0 {
+            #[expect(clippy::cast_possible_truncation, reason = "at most one list per cell, and grids are capped at 8192 x 8192")]
+            let k = self.lists.len() as u32;
+            *slot = k;
+            self.lists.push(Vec::new());
+        }
+        self.lists[*slot as usize].push(Hold { t0, t1, robot });
     }
 
     /// Holds on `cell` by robots other than `me`.
     pub(super) fn holds(&self, cell: u32, me: u32) -> impl Iterator<Item = &Hold> + '_ {
-        self.cells[cell as usize].iter().filter(move |h| h.robot != me)
+        self.lists[self.slot[cell as usize] as usize].iter().filter(move |h| h.robot != me)
     }
 
     /// Drops every hold of `robot` on `cells`.
     pub(super) fn release(&mut self, cells: impl IntoIterator<Item = u32>, robot: u32) {
         for c in cells {
-            self.cells[c as usize].retain(|h| h.robot != robot);
+            let k = self.slot[c as usize] as usize;
+            if k != 0 {
+                self.lists[k].retain(|h| h.robot != robot);
+            }
         }
     }
 

@@ -127,16 +127,9 @@ fn bad_fleets_name_the_robots() {
 
 /// A simulated orchard's graph, built from its true trees and free space.
 fn simulated(size: f32, seed: u64, vehicle: VehicleProfile) -> Router {
-    use crate::semantic::{CellState, Occupancy};
     use crate::synth::{generate_scene, Family, SceneParams};
     let scene = generate_scene(&SceneParams { size_m: [size, size], headland_m: 6.0, ..SceneParams::new(Family::Structured, seed) }).expect("scene");
-    let t = scene.traversable(0.1);
-    let g = &t.grid;
-    let cells = t.cells.iter().flat_map(|r| r.bytes().map(|b| if b == b'1' { CellState::Free } else { CellState::Occupied })).collect();
-    let grid = Occupancy::from_cells(g.origin, g.cell_m, g.cols, g.rows, cells, Vec::new()).expect("grid");
-    let trees: Vec<RowTree> = scene.trees.iter().map(|t| RowTree { id: t.id, xy: t.trunk, crown_diameter_m: t.crown_diameter_m }).collect();
-    let rows = find_rows(&trees, Some(&grid), &RowParams::default()).expect("rows");
-    Router::new(build(&rows, &trees, Some(&grid), [0.0; 3], &GraphParams { vehicle, ..GraphParams::default() }).expect("graph"))
+    Router::new(scene.truth_nav(0.1, &RowParams::default(), &GraphParams { vehicle, ..GraphParams::default() }).expect("graph").graph)
 }
 
 /// From every node that is not an access point, to a spread of tree goals:

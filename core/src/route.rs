@@ -22,12 +22,17 @@
 //! 3. A* over the directed edges (cost: seconds; heuristic: straight-line
 //!    distance at the highest speed limit, admissible), with a virtual goal
 //!    node reached from each goal join. A short start-to-goal join is a
-//!    candidate too.
+//!    candidate too. The search runs on the contracted graph: chains of
+//!    nodes with one edge in and one out (the access points along an aisle)
+//!    are single arcs between key nodes (corridor ends, headland nodes),
+//!    expanded back into the original edges when the route is built. Costs
+//!    and routes are those of the plain search.
 //!
 //! # Notes
-//! [`Router::new`] precomputes the adjacency (CSR), the node grid and a row
-//! segment grid; a query reuses [`SearchBuffers`] (generation-stamped, so
-//! nothing is cleared between queries) and allocates only its answer.
+//! [`Router::new`] precomputes the adjacency (CSR), the contracted chains,
+//! the node grid and grids of row and one-way lane segments; a query reuses
+//! [`SearchBuffers`] (generation-stamped, so nothing is cleared between
+//! queries) and allocates only its answer.
 
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
@@ -186,6 +191,21 @@ pub struct SearchBuffers {
     joins: Vec<Join>,
     goals: Vec<Join>,
     pts: Vec<[f32; 2]>,
+    /// Goal targets of the query: (key node, cost from it to the goal, goal join).
+    targets: Vec<(u32, f32, u32)>,
+}
+
+/// How the best route found so far reaches the virtual goal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Via {
+    /// Not at all.
+    None,
+    /// By the short start-to-goal join.
+    Direct,
+    /// From a start join along its chain to a goal join.
+    Chain { join: u32, goal: u32 },
+    /// Through the search to a key node, then to a goal join.
+    Node { node: u32, goal: u32 },
 }
 
 /// A drivable connection between a free pose and a graph node.
@@ -266,9 +286,120 @@ pub struct Router {
     /// Row segments `(row index, a, b)` and their grid.
     segments: Vec<(u32, [f32; 2], [f32; 2])>,
     segment_grid: Grid,
+    /// Lane segments `(lane index, a, b)` of one-way lanes, their grid and each lane's length.
+    lane_segments: Vec<(u32, [f32; 2], [f32; 2])>,
+    lane_grid: Grid,
+    lane_length: Vec<f32>,
     access: HashMap<(u32, Side), Vec<u32>>,
+    chains: Chains,
     max_speed: f32,
     max_half_width: f32,
+}
+
+/// A contracted arc: from a key node along one original edge and the chain
+/// of interior nodes after it, to the next key node.
+#[derive(Debug, Clone, Copy)]
+struct Arc {
+    from: u32,
+    to: u32,
+    cost_s: f32,
+    /// The original edge it starts with.
+    first_edge: u32,
+}
+
+/// The graph with its chains contracted: nodes with one edge in and one out
+/// (access points along an aisle) are interior nodes of a chain between two
+/// key nodes, and the search settles key nodes only.
+#[derive(Debug, Clone)]
+struct Chains {
+    /// Per node: its chain, or [`NONE`] for a key node.
+    chain: Vec<u32>,
+    /// Per node: position along its chain (1 for the first interior node).
+    pos: Vec<u32>,
+    /// Per node: cost from the chain's head to it, seconds.
+    from_head: Vec<f32>,
+    /// Per node: cost from it to the chain's tail, seconds.
+    to_tail: Vec<f32>,
+    /// Per chain: head, tail and first edge.
+    ends: Vec<(u32, u32, u32)>,
+    /// Arcs out of each key node (CSR over node indices).
+    arc_start: Vec<u32>,
+    arcs: Vec<Arc>,
+}
+
+impl Chains {
+    /// Contracts the chains of `graph`, given its CSR adjacency.
+    fn new(graph: &NavGraph, out_start: &[u32], out_edges: &[u32]) -> Self {
+        let n = graph.nodes.len();
+        let mut in_deg = vec![0u32; n];
+        for e in &graph.edges {
+            in_deg[e.to as usize] += 1;
+        }
+        let out = |u: usize| &out_edges[out_start[u] as usize..out_start[u + 1] as usize];
+        let mut key: Vec<bool> = (0..n).map(|u| in_deg[u] != 1 || out(u).len() != 1).collect();
+        loop {
+            let mut c = Self { chain: vec![NONE; n], pos: vec![0; n], from_head: vec![0.0; n], to_tail: vec![0.0; n], ends: Vec::new(), arc_start: vec![0; n + 1], arcs: Vec::new() };
+            let mut walked = Vec::new();
+            for u in 0..n {
+                if !key[u] {
+                    c.arc_start[u + 1] = c.arc_start[u];
+                    continue;
+                }
+                for &first in out(u) {
+                    walked.clear();
+                    let mut e = first;
+                    let mut cost = 0.0f32;
+                    // Every interior node has one edge in, so the walk cannot
+                    // come back to a node: it ends at a key node.
+                    let (v, last) = loop {
+                        let edge = &graph.edges[e as usize];
+                        cost += edge.cost_s;
+                        let v = edge.to as usize;
+                        if key[v] {
+                            break (v, edge.cost_s);
+                        }
+                        walked.push((v, cost, edge.cost_s));
+                        e = out(v)[0];
+                    };
+                    if !walked.is_empty() {
+                        #[expect(clippy::cast_possible_truncation, reason = "chain counts fit u32")]
+                        let id = c.ends.len() as u32;
+                        let mut tail_cost = 0.0f32;
+                        for (k, &(w, from_head, _)) in walked.iter().enumerate().rev() {
+                            tail_cost += walked.get(k + 1).map_or(last, |x| x.2);
+                            c.chain[w] = id;
+                            #[expect(clippy::cast_possible_truncation, reason = "chain lengths fit u32")]
+                            let pos = k as u32 + 1;
+                            c.pos[w] = pos;
+                            c.from_head[w] = from_head;
+                            c.to_tail[w] = tail_cost;
+                        }
+                        #[expect(clippy::cast_possible_truncation, reason = "node counts fit u32")]
+                        c.ends.push((u as u32, v as u32, first));
+                    }
+                    #[expect(clippy::cast_possible_truncation, reason = "node counts fit u32")]
+                    c.arcs.push(Arc { from: u as u32, to: v as u32, cost_s: cost, first_edge: first });
+                }
+                #[expect(clippy::cast_possible_truncation, reason = "arc counts fit u32")]
+                let end = c.arcs.len() as u32;
+                c.arc_start[u + 1] = end;
+            }
+            // Interior nodes no key node reaches lie on a cycle of their own: make one a key node.
+            match (0..n).find(|&u| !key[u] && c.chain[u] == NONE) {
+                Some(u) => key[u] = true,
+                None => return c,
+            }
+        }
+    }
+
+    fn is_key(&self, u: u32) -> bool {
+        self.chain[u as usize] == NONE
+    }
+
+    fn arcs(&self, u: u32) -> &[Arc] {
+        let u = u as usize;
+        &self.arcs[self.arc_start[u] as usize..self.arc_start[u + 1] as usize]
+    }
 }
 
 impl Router {
@@ -314,9 +445,26 @@ impl Router {
                 access.entry((t, s)).or_default().push(nd.id);
             }
         }
+        let mut lane_segments = Vec::new();
+        let mut lane_boxes = Vec::new();
+        for (k, lane) in graph.lanes.iter().enumerate() {
+            if lane.forward && lane.backward {
+                continue;
+            }
+            #[expect(clippy::cast_possible_truncation, reason = "lane counts fit u32")]
+            let k = k as u32;
+            let grow = lane.half_width_m + 0.3;
+            for w in lane.centreline.windows(2) {
+                lane_segments.push((k, w[0], w[1]));
+                lane_boxes.push([w[0][0].min(w[1][0]) - grow, w[0][1].min(w[1][1]) - grow, w[0][0].max(w[1][0]) + grow, w[0][1].max(w[1][1]) + grow]);
+            }
+        }
+        let lane_grid = Grid::new(graph.bounds, &lane_boxes);
+        let lane_length = graph.lanes.iter().map(|l| l.centreline.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum()).collect();
+        let chains = Chains::new(&graph, &out_start, &out_edges);
         let v = graph.vehicle;
         let max_speed = v.aisle_speed_mps.max(v.headland_speed_mps).max(v.turn_speed_mps);
-        Self { graph, out_start, out_edges, node_grid, segments, segment_grid, access, max_speed, max_half_width }
+        Self { graph, out_start, out_edges, node_grid, segments, segment_grid, lane_segments, lane_grid, lane_length, access, chains, max_speed, max_half_width }
     }
 
     /// The graph.
@@ -364,12 +512,18 @@ impl Router {
         if let Some(row_id) = self.row_at([pose.x, pose.y], 0.0) {
             return Err(RouteError::InsideRow { end, pose, row_id });
         }
-        for lane in &self.graph.lanes {
-            if lane.forward && lane.backward {
+        // One-way lanes with a segment near the pose (the lane grid holds
+        // segment boxes grown by the lanes' half width and 0.3 m).
+        let mut last = NONE;
+        for i in self.lane_grid.near(pose.x, pose.y, 0.0) {
+            let k = self.lane_segments[i as usize].0;
+            if k == last {
                 continue;
             }
+            last = k;
+            let lane = &self.graph.lanes[k as usize];
             let (s, foot) = crate::graph::build_project(&lane.centreline, [pose.x, pose.y]);
-            let total: f32 = lane.centreline.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+            let total = self.lane_length[k as usize];
             let inside = (pose.x - foot[0]).hypot(pose.y - foot[1]) <= lane.half_width_m + 0.3 && s > 0.5 && s < total - 0.5;
             if inside {
                 let along = crate::graph::build_tangent(&lane.centreline, s);
@@ -473,7 +627,12 @@ impl Router {
         result
     }
 
-    /// Step 3: A* from the start joins to the virtual goal.
+    /// Step 3: A* over the key nodes from the start joins to the virtual goal.
+    ///
+    /// A join to a chain's interior node enters the search at the chain's
+    /// tail (and reaches goals further along the same chain directly); a goal
+    /// on a chain's interior is a target at the chain's head, its cost
+    /// raised by the way along the chain.
     fn search(&self, buf: &mut SearchBuffers, joins: &[Join], goals: &[Join], goal: Pose, direct: Option<(Vec<Piece>, f32)>, start: Pose) -> Result<Route, RouteError> {
         let n = self.graph.nodes.len();
         #[expect(clippy::cast_possible_truncation, reason = "node counts fit u32")]
@@ -487,92 +646,155 @@ impl Router {
         }
         let generation = buf.generation;
         buf.heap.clear();
-        let h = |p: Pose| (p.x - goal.x).hypot(p.y - goal.y) / self.max_speed;
-        for gj in goals {
-            buf.goal_mark[gj.node as usize] = generation;
+        let ch = &self.chains;
+        let h = |u: u32| {
+            let p = self.graph.nodes[u as usize].pose;
+            (p.x - goal.x).hypot(p.y - goal.y) / self.max_speed
+        };
+        buf.targets.clear();
+        for (k, gj) in goals.iter().enumerate() {
+            let m = gj.node;
+            let (at, extra) = if ch.is_key(m) { (m, gj.cost_s) } else { (ch.ends[ch.chain[m as usize] as usize].0, ch.from_head[m as usize] + gj.cost_s) };
+            buf.goal_mark[at as usize] = generation;
+            #[expect(clippy::cast_possible_truncation, reason = "goal counts fit u32")]
+            buf.targets.push((at, extra, k as u32));
         }
-        let direct_cost = direct.as_ref().map(|(_, len)| len / self.graph.vehicle.aisle_speed_mps);
-        if let Some(c) = direct_cost {
-            buf.stamp[virt as usize] = generation;
-            buf.g[virt as usize] = c;
-            buf.parent[virt as usize] = NONE;
-            buf.heap.push(Reverse((c.to_bits(), virt)));
+        let mut best = (f32::INFINITY, Via::None);
+        if let Some((_, len)) = &direct {
+            best = (len / self.graph.vehicle.aisle_speed_mps, Via::Direct);
+            buf.heap.push(Reverse((best.0.to_bits(), virt)));
         }
         for (k, j) in joins.iter().enumerate().take((u32::MAX - START_BASE) as usize) {
-            let i = j.node as usize;
-            if buf.stamp[i] != generation || j.cost_s < buf.g[i] {
+            #[expect(clippy::cast_possible_truncation, reason = "bounded by take()")]
+            let k = k as u32;
+            let (at, cost) = if ch.is_key(j.node) {
+                (j.node, j.cost_s)
+            } else {
+                let i = j.node as usize;
+                let c = ch.chain[i];
+                for (gk, gj) in goals.iter().enumerate() {
+                    let m = gj.node as usize;
+                    let cost = j.cost_s + (ch.from_head[m] - ch.from_head[i]) + gj.cost_s;
+                    if ch.chain[m] == c && ch.pos[m] >= ch.pos[i] && cost < best.0 {
+                        #[expect(clippy::cast_possible_truncation, reason = "goal counts fit u32")]
+                        let goal = gk as u32;
+                        best = (cost, Via::Chain { join: k, goal });
+                        buf.heap.push(Reverse((cost.to_bits(), virt)));
+                    }
+                }
+                (ch.ends[c as usize].1, j.cost_s + ch.to_tail[i])
+            };
+            let i = at as usize;
+            if buf.stamp[i] != generation || cost < buf.g[i] {
                 buf.stamp[i] = generation;
-                buf.g[i] = j.cost_s;
-                #[expect(clippy::cast_possible_truncation, reason = "bounded by take()")]
-                let marker = START_BASE + k as u32;
-                buf.parent[i] = marker;
-                buf.heap.push(Reverse(((j.cost_s + h(self.graph.nodes[i].pose)).to_bits(), j.node)));
+                buf.g[i] = cost;
+                buf.parent[i] = START_BASE + k;
+                buf.heap.push(Reverse(((cost + h(at)).to_bits(), at)));
             }
         }
         while let Some(Reverse((_, u))) = buf.heap.pop() {
+            if u == virt {
+                break;
+            }
             let ui = u as usize;
             if buf.closed[ui] == generation {
                 continue;
             }
             buf.closed[ui] = generation;
-            if u == virt {
-                break;
-            }
             let gu = buf.g[ui];
             if buf.goal_mark[ui] == generation {
-                let best = goals.iter().filter(|j| j.node == u).map(|j| j.cost_s).fold(f32::INFINITY, f32::min);
-                let c = gu + best;
-                if buf.stamp[virt as usize] != generation || c < buf.g[virt as usize] {
-                    buf.stamp[virt as usize] = generation;
-                    buf.g[virt as usize] = c;
-                    buf.parent[virt as usize] = u;
-                    buf.heap.push(Reverse((c.to_bits(), virt)));
+                for &(at, extra, k) in &buf.targets {
+                    if at == u && gu + extra < best.0 {
+                        best = (gu + extra, Via::Node { node: u, goal: k });
+                        buf.heap.push(Reverse((best.0.to_bits(), virt)));
+                    }
                 }
             }
-            for &e in &self.out_edges[self.out_start[ui] as usize..self.out_start[ui + 1] as usize] {
-                let edge = &self.graph.edges[e as usize];
-                let v = edge.to as usize;
-                let c = gu + edge.cost_s;
+            for (a, arc) in ch.arcs(u).iter().enumerate() {
+                let v = arc.to as usize;
+                let c = gu + arc.cost_s;
                 if buf.closed[v] == generation {
                     continue;
                 }
                 if buf.stamp[v] != generation || c < buf.g[v] {
                     buf.stamp[v] = generation;
                     buf.g[v] = c;
-                    buf.parent[v] = e;
-                    buf.heap.push(Reverse(((c + h(self.graph.nodes[v].pose)).to_bits(), edge.to)));
+                    #[expect(clippy::cast_possible_truncation, reason = "arc counts fit u32")]
+                    let a = ch.arc_start[ui] + a as u32;
+                    buf.parent[v] = a;
+                    buf.heap.push(Reverse(((c + h(arc.to)).to_bits(), arc.to)));
                 }
             }
         }
-        if buf.closed[virt as usize] != generation {
-            return Err(RouteError::NoRoute);
+        self.assemble(buf, joins, goals, best.1, direct, start, goal)
+    }
+
+    /// Pushes the edges from `from` (a chain's interior node, or `until`)
+    /// along its chain to `until`.
+    fn follow(&self, mut from: u32, until: u32, edges: &mut Vec<u32>) {
+        while from != until {
+            let e = self.out_edges(from)[0];
+            edges.push(e);
+            from = self.graph.edges[e as usize].to;
         }
-        let via = buf.parent[virt as usize];
-        self.assemble(buf, joins, goals, via, direct, start, goal)
+    }
+
+    /// Pushes the original edges of an arc.
+    fn expand(&self, arc: &Arc, edges: &mut Vec<u32>) {
+        edges.push(arc.first_edge);
+        self.follow(self.graph.edges[arc.first_edge as usize].to, arc.to, edges);
+    }
+
+    /// The original edges from the start join to the goal join of `via`.
+    fn path(&self, buf: &SearchBuffers, joins: &[Join], goals: &[Join], via: Via) -> Option<(u32, u32, Vec<u32>)> {
+        let mut edges = Vec::new();
+        match via {
+            Via::None | Via::Direct => None,
+            Via::Chain { join, goal } => {
+                self.follow(joins[join as usize].node, goals[goal as usize].node, &mut edges);
+                Some((join, goal, edges))
+            }
+            Via::Node { node, goal } => {
+                let mut arcs = Vec::new();
+                let mut at = node;
+                let join = loop {
+                    let p = buf.parent[at as usize];
+                    if p >= START_BASE {
+                        break p - START_BASE;
+                    }
+                    arcs.push(p);
+                    at = self.chains.arcs[p as usize].from;
+                };
+                self.follow(joins[join as usize].node, at, &mut edges);
+                for &a in arcs.iter().rev() {
+                    self.expand(&self.chains.arcs[a as usize], &mut edges);
+                }
+                let m = goals[goal as usize].node;
+                if m != node {
+                    edges.push(self.chains.ends[self.chains.chain[m as usize] as usize].2);
+                    self.follow(self.graph.edges[edges[edges.len() - 1] as usize].to, m, &mut edges);
+                }
+                Some((join, goal, edges))
+            }
+        }
     }
 
     #[expect(clippy::too_many_arguments, reason = "the search's results, passed once")]
-    fn assemble(&self, buf: &SearchBuffers, joins: &[Join], goals: &[Join], via: u32, direct: Option<(Vec<Piece>, f32)>, start: Pose, goal: Pose) -> Result<Route, RouteError> {
+    fn assemble(&self, buf: &SearchBuffers, joins: &[Join], goals: &[Join], via: Via, direct: Option<(Vec<Piece>, f32)>, start: Pose, goal: Pose) -> Result<Route, RouteError> {
         let v = &self.graph.vehicle;
-        if via == NONE {
+        if via == Via::Direct {
             let (pieces, len) = direct.ok_or(RouteError::NoRoute)?;
             return Ok(Route { poses: vec![start, goal], geometry: pieces, length_m: len, time_s: len / v.aisle_speed_mps, node_ids: Vec::new(), edge_ids: Vec::new() });
         }
-        let mut edges = Vec::new();
-        let mut node = via;
-        let start_join = loop {
-            let p = buf.parent[node as usize];
-            if p >= START_BASE {
-                break &joins[(p - START_BASE) as usize];
-            }
-            edges.push(p);
-            node = self.graph.edges[p as usize].from;
-        };
-        edges.reverse();
-        let goal_join = goals.iter().filter(|j| j.node == via).min_by(|a, b| a.cost_s.total_cmp(&b.cost_s)).ok_or(RouteError::NoRoute)?;
-        let mut geometry = start_join.pieces.clone();
-        let mut poses = vec![start];
-        let mut node_ids = vec![start_join.node];
+        let (join, goal_k, edges) = self.path(buf, joins, goals, via).ok_or(RouteError::NoRoute)?;
+        let (start_join, goal_join) = (&joins[join as usize], &goals[goal_k as usize]);
+        let pieces = start_join.pieces.len() + goal_join.pieces.len() + edges.iter().map(|&e| self.graph.edges[e as usize].geometry.len()).sum::<usize>();
+        let mut geometry = Vec::with_capacity(pieces);
+        geometry.extend_from_slice(&start_join.pieces);
+        let mut poses = Vec::with_capacity(edges.len() + 3);
+        poses.push(start);
+        let mut node_ids = Vec::with_capacity(edges.len() + 1);
+        node_ids.push(start_join.node);
         poses.push(self.graph.nodes[start_join.node as usize].pose);
         let mut edge_ids = Vec::with_capacity(edges.len());
         let mut time_s = start_join.cost_s + goal_join.cost_s;
@@ -617,6 +839,9 @@ mod tests {
     use super::*;
     use crate::graph::{build, GraphParams, VehicleProfile};
     use crate::rows::{find_rows, RowParams, RowTree};
+    use crate::semantic::{CellState, Occupancy};
+    use crate::synth::{generate_scene, Family, SceneParams};
+    use rand::{RngExt as _, SeedableRng as _};
 
     fn block(profile: VehicleProfile) -> Router {
         let mut trees = Vec::new();
@@ -656,6 +881,95 @@ mod tests {
             let target = r.graph().access_nodes(25, Side::Left).next().expect("node").pose;
             assert!((last.x - target.x).abs() < 1e-4 && (last.y - target.y).abs() < 1e-4, "{profile:?}: {last:?} vs {target:?}");
             assert!(!r.crosses_row(&route.geometry, 0.0), "{profile:?}");
+        }
+    }
+
+    /// A simulated orchard (40 to 80 m) on its traversable grid, as in the nav tests.
+    fn orchard(family: Family, seed: u64, vehicle: VehicleProfile) -> Router {
+        let s = generate_scene(&SceneParams::new(family, seed)).expect("scene");
+        let t = s.traversable(0.25);
+        let g = &t.grid;
+        let cells = t.cells.iter().flat_map(|r| r.bytes().map(|b| if b == b'1' { CellState::Free } else { CellState::Occupied })).collect();
+        let grid = Occupancy::from_cells(g.origin, g.cell_m, g.cols, g.rows, cells, Vec::new()).expect("grid");
+        let trees: Vec<RowTree> = s.trees.iter().map(|t| RowTree { id: t.id, xy: t.trunk, crown_diameter_m: t.crown_diameter_m }).collect();
+        let rows = find_rows(&trees, Some(&grid), &RowParams::default()).expect("rows");
+        Router::new(build(&rows, &trees, Some(&grid), [0.0; 3], &GraphParams { vehicle, ..GraphParams::default() }).expect("graph"))
+    }
+
+    /// The oracle: plain Dijkstra over the original edges, from the same
+    /// start joins to the same goal joins (or the direct join).
+    fn plain_cost(r: &Router, start: Pose, goal: Pose) -> f32 {
+        let (mut pts, mut joins, mut goals) = (Vec::new(), Vec::new(), Vec::new());
+        r.joins(start, End::Start, &mut pts, &mut joins);
+        r.joins(goal, End::Goal, &mut pts, &mut goals);
+        let (s, c) = start.heading.sin_cos();
+        let ahead = (goal.x - start.x) * c + (goal.y - start.y) * s > 0.0;
+        let direct = ((goal.x - start.x).hypot(goal.y - start.y) <= JOIN_RADIUS_M)
+            .then(|| r.join(start, goal, &mut pts))
+            .flatten()
+            .filter(|(pieces, _)| ahead || pieces.is_empty())
+            .map_or(f32::INFINITY, |(_, len)| len / r.graph().vehicle.aisle_speed_mps);
+        let mut dist = vec![f32::INFINITY; r.graph().nodes.len()];
+        let mut heap = BinaryHeap::new();
+        for j in &joins {
+            if j.cost_s < dist[j.node as usize] {
+                dist[j.node as usize] = j.cost_s;
+                heap.push(Reverse((j.cost_s.to_bits(), j.node)));
+            }
+        }
+        while let Some(Reverse((d, u))) = heap.pop() {
+            if f32::from_bits(d) > dist[u as usize] {
+                continue;
+            }
+            for &e in r.out_edges(u) {
+                let edge = &r.graph().edges[e as usize];
+                let c = dist[u as usize] + edge.cost_s;
+                if c < dist[edge.to as usize] {
+                    dist[edge.to as usize] = c;
+                    heap.push(Reverse((c.to_bits(), edge.to)));
+                }
+            }
+        }
+        goals.iter().map(|j| dist[j.node as usize] + j.cost_s).fold(direct, f32::min)
+    }
+
+    /// The contracted A* finds routes as cheap as plain Dijkstra over the
+    /// original graph, and their edges chain up and cost what they say.
+    #[test]
+    fn contracted_search_matches_plain_dijkstra_on_random_queries() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (family, seed) in [(Family::Structured, 1), (Family::Trellis, 2)] {
+            for profile in [VehicleProfile::differential_drive(), VehicleProfile::ackermann()] {
+                let r = orchard(family, seed, profile);
+                let mut buf = r.buffers();
+                let nodes: Vec<Pose> = r.graph().nodes.iter().map(|n| n.pose).collect();
+                let (mut answered, mut long) = (0, 0);
+                for _ in 0..150 {
+                    let (a, b) = (nodes[rng.random_range(0..nodes.len())], nodes[rng.random_range(0..nodes.len())]);
+                    let back = rng.random_range(0.0..1.5f32);
+                    let start = Pose::new(a.x - back * a.heading.cos(), a.y - back * a.heading.sin(), a.heading);
+                    if r.check_pose(End::Start, start).is_err() || r.check_pose(End::Goal, b).is_err() {
+                        continue;
+                    }
+                    let want = plain_cost(&r, start, b);
+                    let label = format!("{family} {:?} {start:?} -> {b:?}", profile.kind);
+                    match r.route(&RouteQuery { start, goal: Goal::Pose(b) }, &mut buf) {
+                        Ok(route) => {
+                            answered += 1;
+                            long += usize::from(route.edge_ids.len() > 10);
+                            assert!((route.time_s - want).abs() <= 1e-3 * want.max(1.0), "{label}: {} s, plain Dijkstra {want} s", route.time_s);
+                            let base = r.graph().nodes.len() as u32;
+                            for (k, &id) in route.edge_ids.iter().enumerate() {
+                                let e = &r.graph().edges[(id - base) as usize];
+                                assert_eq!((e.from, e.to), (route.node_ids[k], route.node_ids[k + 1]), "{label}: edge {k}");
+                            }
+                        }
+                        Err(RouteError::NoRoute | RouteError::NoJoin { .. }) if !want.is_finite() => {}
+                        Err(e) => panic!("{label}: {e}, plain Dijkstra {want} s"),
+                    }
+                }
+                assert!(answered >= 100 && long >= 50, "{family} {:?}: {answered} answered, {long} longer than 10 edges", profile.kind);
+            }
         }
     }
 }

@@ -31,7 +31,7 @@ use thiserror::Error;
 use crate::cloud::PointCloud;
 use crate::detect::{self, DetectError, Tree, TreeDetector};
 use crate::graph::{self, GraphError, GraphParams, NavGraph};
-use crate::ground::{classify_ground, CsfParams, GroundError, GroundResult};
+use crate::ground::{classify_ground_with_progress, CsfParams, GroundError, GroundResult};
 use crate::io::{write_file, WriteError};
 use crate::rows::{self, RowError, RowMap, RowParams, RowTree};
 use crate::semantic::{self, Occupancy, SemanticError, SemanticParams};
@@ -211,7 +211,11 @@ pub struct WrittenFiles {
 /// Runs the pipeline on `cloud`.
 ///
 /// `progress(stage, fraction)` is called at the start (0) and end (1) of
-/// every stage; returning false cancels with [`PipelineError::Cancelled`].
+/// every stage, and in between during the two long ones: after every cloth
+/// iteration of the ground filter and after every batch of tiles of the detector (if it
+/// reports, see [`TreeDetector::detect_with_progress`]). Fractions never
+/// decrease within a stage. Returning false cancels with
+/// [`PipelineError::Cancelled`] at that call, inside a stage too.
 ///
 /// # Errors
 /// The first failing stage's error, or [`PipelineError::Cancelled`].
@@ -230,14 +234,20 @@ pub fn process(
         if progress(stage, 1.0) { Ok(()) } else { Err(PipelineError::Cancelled { stage }) }
     };
     let t = run(Stage::Ground)?;
-    let ground = classify_ground(cloud, &params.csf)?;
+    let ground = classify_ground_with_progress(cloud, &params.csf, &|f| progress(Stage::Ground, f)).map_err(|e| match e {
+        GroundError::Cancelled { .. } => PipelineError::Cancelled { stage: Stage::Ground },
+        other => PipelineError::Ground(other),
+    })?;
     done(Stage::Ground, t, &mut timings)?;
 
     let t = run(Stage::Detect)?;
     let (trees, detector_name) = match &params.user_trees {
         Some(user) => (user_trees(cloud, &ground, user), "user".to_owned()),
         None => {
-            let dets = detector.detect(cloud, &ground.terrain)?;
+            let dets = detector.detect_with_progress(cloud, &ground.terrain, &|f| progress(Stage::Detect, f)).map_err(|e| match e {
+                DetectError::Cancelled => PipelineError::Cancelled { stage: Stage::Detect },
+                other => PipelineError::Detect(other),
+            })?;
             (detect::lift_to_3d(cloud, &ground.terrain, &dets), detector.name().to_owned())
         }
     };

@@ -371,7 +371,15 @@ fn whole_pipeline_on_a_small_scanned_orchard() {
     let out = process(&map.cloud, &ProcessParams::default(), orchard_core::detect::default_detector().as_ref(), &progress).expect("pipeline");
     assert_eq!(out.classes.len(), map.cloud.len());
     assert_eq!(out.timings.iter().map(|t| t.0).collect::<Vec<_>>(), Stage::ALL.to_vec());
-    assert_eq!(stages.lock().expect("lock").len(), 10);
+    // Every stage reports 0 first and 1 last, never going back in between;
+    // the long stages (ground, detection) report in between too.
+    let calls = stages.lock().expect("lock").clone();
+    for stage in Stage::ALL {
+        let f: Vec<f32> = calls.iter().filter(|c| c.0 == stage).map(|c| c.1).collect();
+        assert!(f.first() == Some(&0.0) && f.last() == Some(&1.0), "{stage:?}: {f:?}");
+        assert!(f.windows(2).all(|w| w[0] <= w[1]), "{stage:?} goes back: {f:?}");
+    }
+    assert!(calls.len() > 2 * Stage::ALL.len(), "only {} progress calls", calls.len());
     // Classes agree with the truth on most points.
     let truth = map.asprs_classes();
     let agree = out.classes.iter().zip(&truth).filter(|(a, b)| a == b).count();

@@ -72,6 +72,9 @@ pub enum DetectError {
     /// The detector's weights could not be used.
     #[error("detector weights: {0}")]
     Weights(String),
+    /// The progress callback of [`TreeDetector::detect_with_progress`] asked to stop.
+    #[error("stopped on request")]
+    Cancelled,
 }
 
 /// Anything that finds tree crowns in a map whose ground is known.
@@ -84,6 +87,22 @@ pub trait TreeDetector: Sync {
     /// # Errors
     /// When the map cannot be encoded or the model cannot run.
     fn detect(&self, cloud: &PointCloud, terrain: &TerrainModel) -> Result<Vec<Detection>, DetectError>;
+    /// [`TreeDetector::detect`] that says how far it is: `progress(fraction)`,
+    /// 0 to 1, never decreasing, as often as the detector can; returning
+    /// false stops it with [`DetectError::Cancelled`]. The default reports
+    /// nothing until `detect` has finished.
+    ///
+    /// # Errors
+    /// As [`TreeDetector::detect`], and [`DetectError::Cancelled`].
+    fn detect_with_progress(
+        &self,
+        cloud: &PointCloud,
+        terrain: &TerrainModel,
+        progress: &dyn Fn(f32) -> bool,
+    ) -> Result<Vec<Detection>, DetectError> {
+        let _ = progress;
+        self.detect(cloud, terrain)
+    }
 }
 
 impl TreeDetector for ChmParams {

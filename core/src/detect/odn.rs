@@ -219,6 +219,12 @@ impl OdnDetector {
     /// and returns each tile's raw head outputs.
     #[must_use]
     pub fn predict(&self, images: &[&[f32]]) -> Vec<[Vec<f32>; 3]> {
+        self.predict_with_progress(images, &|_| true).unwrap_or_default()
+    }
+
+    /// [`OdnDetector::predict`], calling `progress` with the share of tiles
+    /// done after every batch; `None` when it returned false.
+    fn predict_with_progress(&self, images: &[&[f32]], progress: &dyn Fn(f32) -> bool) -> Option<Vec<[Vec<f32>; 3]>> {
         let r = self.header.config.cells;
         let mut out = Vec::with_capacity(images.len());
         for chunk in images.chunks(BATCH) {
@@ -236,8 +242,13 @@ impl OdnDetector {
                     per_head[s].get(b * n..(b + 1) * n).map(<[f32]>::to_vec).unwrap_or_default()
                 }));
             }
+            #[expect(clippy::cast_precision_loss, reason = "a fraction for display")]
+            let done = out.len() as f32 / images.len() as f32;
+            if !progress(done) {
+                return None;
+            }
         }
-        out
+        Some(out)
     }
 
     /// Detections in one tile, metres from the tile's origin.
@@ -280,6 +291,17 @@ impl TreeDetector for OdnDetector {
     }
 
     fn detect(&self, cloud: &PointCloud, terrain: &TerrainModel) -> Result<Vec<Detection>, DetectError> {
+        self.detect_with_progress(cloud, terrain, &|_| true)
+    }
+
+    /// Reports the share of tiles run through the network after every batch
+    /// of them (the encoding before and the suppression after are quick).
+    fn detect_with_progress(
+        &self,
+        cloud: &PointCloud,
+        terrain: &TerrainModel,
+        progress: &dyn Fn(f32) -> bool,
+    ) -> Result<Vec<Detection>, DetectError> {
         let encoded = encode_map(cloud, Some(terrain), &self.header.bev)?;
         if encoded.is_empty() {
             return Ok(Vec::new());
@@ -289,7 +311,7 @@ impl TreeDetector for OdnDetector {
         // Batches run one after another; burn spreads each batch's
         // convolutions over the cores.
         let images: Vec<&[f32]> = encoded.iter().map(|(_, g)| g.data()).collect();
-        let outputs = self.predict(&images);
+        let outputs = self.predict_with_progress(&images, progress).ok_or(DetectError::Cancelled)?;
         let (all, rank) = self.map_detections(&tiles, &outputs, extent);
         Ok(nms_ranked(&all, &rank, self.header.nms_iou).into_iter().map(|i| all[i]).collect())
     }

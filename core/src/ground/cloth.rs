@@ -111,12 +111,15 @@ impl Cloth {
     }
 }
 
-pub(super) fn run(cloud: &PointCloud, params: &CsfParams) -> Result<GroundResult, GroundError> {
-    run_with(cloud, params, Schedule::default())
+/// Reports the share of the iteration cap run; false stops the simulation.
+type Hook<'a> = &'a dyn Fn(f32) -> bool;
+
+pub(super) fn run(cloud: &PointCloud, params: &CsfParams, progress: Hook<'_>) -> Result<GroundResult, GroundError> {
+    run_with(cloud, params, Schedule::default(), progress)
 }
 
 /// Builds the cloth and lets it settle (steps 1 to 4 of the algorithm).
-fn settle(cloud: &PointCloud, params: &CsfParams, schedule: Schedule) -> Result<(Cloth, u32, bool), GroundError> {
+fn settle(cloud: &PointCloud, params: &CsfParams, schedule: Schedule, progress: Hook<'_>) -> Result<(Cloth, u32, bool), GroundError> {
     let step = params.cloth_resolution_m;
     let (mut min_x, mut max_x, mut min_y, mut max_y, mut max_h) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN, f64::MIN);
     for p in cloud.points() {
@@ -158,7 +161,7 @@ fn settle(cloud: &PointCloud, params: &CsfParams, schedule: Schedule) -> Result<
         visited: vec![false; n],
     };
     cloth.terrain = rasterise(&mut cloth, cloud);
-    let (iterations, stopped_early) = simulate(&mut cloth, params, schedule);
+    let (iterations, stopped_early) = simulate(&mut cloth, params, schedule, progress)?;
     if params.slope_smoothing {
         smooth_slopes(&mut cloth);
     }
@@ -166,8 +169,8 @@ fn settle(cloud: &PointCloud, params: &CsfParams, schedule: Schedule) -> Result<
 }
 
 /// [`run`] with a chosen schedule for the internal-force step.
-pub(super) fn run_with(cloud: &PointCloud, params: &CsfParams, schedule: Schedule) -> Result<GroundResult, GroundError> {
-    let (cloth, iterations, stopped_early) = settle(cloud, params, schedule)?;
+pub(super) fn run_with(cloud: &PointCloud, params: &CsfParams, schedule: Schedule, progress: Hook<'_>) -> Result<GroundResult, GroundError> {
+    let (cloth, iterations, stopped_early) = settle(cloud, params, schedule, progress)?;
     let (width, height, step, n) = (cloth.width, cloth.height, cloth.step, cloth.width * cloth.height);
     let is_ground = classify(&cloth, cloud, params.class_threshold_m);
     #[expect(clippy::cast_possible_truncation, reason = "terrain heights as f32")]
@@ -335,7 +338,7 @@ fn cloth_neighbour(w: usize, h: usize, i: usize, j: usize, (dx, dy): (isize, isi
 /// collision walk a list of them, and the internal-force step skips blocks
 /// with no free particle within reach (a pinned particle among pinned
 /// neighbours changes nothing). Neither changes any result.
-fn simulate(cloth: &mut Cloth, params: &CsfParams, schedule: Schedule) -> (u32, bool) {
+fn simulate(cloth: &mut Cloth, params: &CsfParams, schedule: Schedule, progress: Hook<'_>) -> Result<(u32, bool), GroundError> {
     let dt2 = params.time_step * params.time_step;
     // The reference adds (0, -g, 0) * dt^2 as the acceleration, then scales
     // it by dt^2 again in every Verlet step.
@@ -375,14 +378,19 @@ fn simulate(cloth: &mut Cloth, params: &CsfParams, schedule: Schedule) -> (u32, 
             }
         });
         if max_move != 0.0 && max_move < EARLY_STOP_MOVE {
-            return (iteration, true);
+            return Ok((iteration, true));
         }
         // Once every particle is pinned, later iterations change nothing.
         if free.is_empty() {
-            return (iteration, false);
+            return Ok((iteration, false));
+        }
+        #[expect(clippy::cast_precision_loss, reason = "a fraction for display")]
+        let done = iteration as f32 / params.max_iterations as f32;
+        if !progress(done) {
+            return Err(GroundError::Cancelled { iteration });
         }
     }
-    (params.max_iterations, false)
+    Ok((params.max_iterations, false))
 }
 
 /// Blocks whose particles or neighbours (two rows and columns away) include a free one.
@@ -759,8 +767,8 @@ mod tests {
     fn every_schedule_gives_the_same_cloth_bit_for_bit() {
         let cloud = test_cloud();
         let params = CsfParams { cloth_resolution_m: 0.1, rigidness: 2, ..CsfParams::default() };
-        let sequential = run_with(&cloud, &params, Schedule { band_rows: 1, threads: 1 }).expect("runs");
-        let (seq_cloth, _, _) = settle(&cloud, &params, Schedule { band_rows: 1, threads: 1 }).expect("runs");
+        let sequential = run_with(&cloud, &params, Schedule { band_rows: 1, threads: 1 }, &|_| true).expect("runs");
+        let (seq_cloth, _, _) = settle(&cloud, &params, Schedule { band_rows: 1, threads: 1 }, &|_| true).expect("runs");
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("pool");
         for schedule in [
             Schedule { band_rows: 4, threads: 1 },
@@ -769,8 +777,8 @@ mod tests {
             Schedule { band_rows: 4, threads: 2 },
             Schedule { band_rows: 7, threads: 3 },
         ] {
-            let other = pool.install(|| run_with(&cloud, &params, schedule)).expect("runs");
-            let (cloth, _, _) = pool.install(|| settle(&cloud, &params, schedule)).expect("runs");
+            let other = pool.install(|| run_with(&cloud, &params, schedule, &|_| true)).expect("runs");
+            let (cloth, _, _) = pool.install(|| settle(&cloud, &params, schedule, &|_| true)).expect("runs");
             let same = (0..seq_cloth.pos.0.len()).all(|k| seq_cloth.pos.get(k).to_bits() == cloth.pos.get(k).to_bits());
             assert!(same, "{schedule:?} changed the cloth");
             assert_eq!(sequential.is_ground, other.is_ground, "{schedule:?}");

@@ -176,6 +176,12 @@ pub enum GroundError {
         /// The configured limit.
         limit: u64,
     },
+    /// The progress callback of [`classify_ground_with_progress`] asked to stop.
+    #[error("stopped on request after {iteration} cloth iterations")]
+    Cancelled {
+        /// Iterations run when it stopped.
+        iteration: u32,
+    },
 }
 
 /// The filter's output.
@@ -226,6 +232,24 @@ impl GroundResult {
 /// assert!(!result.is_ground[1610]);
 /// ```
 pub fn classify_ground(cloud: &PointCloud, params: &CsfParams) -> Result<GroundResult, GroundError> {
+    classify_ground_with_progress(cloud, params, &|_| true)
+}
+
+/// [`classify_ground`] that says how far it is: `progress(fraction)` (0 to
+/// 1, never decreasing) is called after every cloth iteration but one that
+/// ends the simulation early, with the share of [`CsfParams::max_iterations`] run, which
+/// jumps ahead when the early stop ends the simulation; returning false stops
+/// the filter there. The callback never touches the cloth: the result is the
+/// same bit for bit as [`classify_ground`]'s.
+///
+/// # Errors
+/// As [`classify_ground`], and [`GroundError::Cancelled`] when `progress`
+/// returned false.
+pub fn classify_ground_with_progress(
+    cloud: &PointCloud,
+    params: &CsfParams,
+    progress: &dyn Fn(f32) -> bool,
+) -> Result<GroundResult, GroundError> {
     validate(params)?;
     if cloud.is_empty() {
         return Err(GroundError::EmptyCloud);
@@ -233,7 +257,7 @@ pub fn classify_ground(cloud: &PointCloud, params: &CsfParams) -> Result<GroundR
     if let Some(index) = cloud.points().position(|p| !p.iter().all(|v| v.is_finite())) {
         return Err(GroundError::NonFinitePoint { index, point: cloud.point(index) });
     }
-    cloth::run(cloud, params)
+    cloth::run(cloud, params, progress)
 }
 
 fn validate(p: &CsfParams) -> Result<(), GroundError> {
@@ -299,6 +323,33 @@ mod tests {
         let c = PointCloud::from_columns(vec![0.0, f32::NAN], vec![0.0, 0.0], vec![0.0, 0.0], None).expect("columns");
         let err = classify_ground(&c, &CsfParams::default()).unwrap_err();
         assert!(matches!(err, GroundError::NonFinitePoint { index: 1, .. }), "{err}");
+    }
+
+    #[test]
+    fn progress_rises_during_the_simulation_and_changes_nothing() {
+        let c = grid_cloud(30, 0.1, |x, y| 0.8 * x + 0.3 * y);
+        let seen = std::sync::Mutex::new(Vec::new());
+        let plain = classify_ground(&c, &CsfParams::default()).expect("runs");
+        let reported = classify_ground_with_progress(&c, &CsfParams::default(), &|f| {
+            seen.lock().expect("lock").push(f);
+            true
+        })
+        .expect("runs");
+        let seen = seen.into_inner().expect("lock");
+        assert!(plain.iterations > 2, "{} iterations", plain.iterations);
+        // Every iteration but, after an early stop, the one the simulation ends on.
+        let n = plain.iterations as usize;
+        assert!((n - 1..=n).contains(&seen.len()), "{} calls: {seen:?}", seen.len());
+        assert!(seen.windows(2).all(|w| w[0] < w[1]) && seen.iter().all(|f| (0.0..=1.0).contains(f)), "{seen:?}");
+        assert_eq!(reported.is_ground, plain.is_ground);
+        assert_eq!(reported.terrain, plain.terrain);
+    }
+
+    #[test]
+    fn a_false_progress_stops_the_simulation_at_that_call() {
+        let c = grid_cloud(30, 0.1, |x, y| 0.8 * x + 0.3 * y);
+        let err = classify_ground_with_progress(&c, &CsfParams::default(), &|_| false).unwrap_err();
+        assert_eq!(err, GroundError::Cancelled { iteration: 1 });
     }
 
     #[test]

@@ -78,6 +78,8 @@ pub async fn create_key(db: &SqlitePool, role: Role, label: &str) -> anyhow::Res
 #[derive(Debug)]
 pub struct KeyStore {
     keys: RwLock<(Instant, KeyMap)>,
+    /// Held by the one request that reloads stale keys.
+    refreshing: tokio::sync::Mutex<()>,
 }
 
 /// Key hash → (key id, role).
@@ -92,7 +94,7 @@ impl KeyStore {
     /// Database errors.
     pub async fn load(db: &SqlitePool) -> Result<Self, sqlx::Error> {
         let keys = Self::read(db).await?;
-        Ok(Self { keys: RwLock::new((Instant::now(), keys)) })
+        Ok(Self { keys: RwLock::new((Instant::now(), keys)), refreshing: tokio::sync::Mutex::new(()) })
     }
 
     async fn read(db: &SqlitePool) -> Result<KeyMap, sqlx::Error> {
@@ -109,6 +111,14 @@ impl KeyStore {
     }
 
     async fn refresh_if_stale(&self, db: &SqlitePool) -> Result<(), sqlx::Error> {
+        if self.keys.read().await.0.elapsed() < KEY_REFRESH {
+            return Ok(());
+        }
+        // One request reloads; the others go on with the keys there are
+        // rather than all queueing for the database at once.
+        let Ok(_refreshing) = self.refreshing.try_lock() else {
+            return Ok(());
+        };
         if self.keys.read().await.0.elapsed() < KEY_REFRESH {
             return Ok(());
         }

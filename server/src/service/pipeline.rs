@@ -3,18 +3,20 @@
 //! [`orchard_core::pipeline::process`] and turns its output into records for
 //! the tables and files in the result folder, and [`graph_forms`] turns a
 //! stored graph into what the API sends and a [`Router`] for route queries.
-//! Runs on a worker's own thread; `progress` returning `false` stops at the
-//! next stage boundary.
+//! Runs on a worker's own thread; `progress` is called at every stage
+//! boundary and inside the ground and detection stages (every few cloth
+//! iterations, every batch of tiles), and returning `false` stops the run at
+//! that call.
 //!
 //! Coordinates: the API and the tables are in the map frame (the cloud's
 //! origin added), as the pipeline's files are; route poses too.
 
 use std::path::PathBuf;
-use std::sync::Mutex;
+use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
 
 use axum::body::Bytes;
-use orchard_core::detect;
+use orchard_core::detect::{ChmParams, OdnDetector, TreeDetector};
 use orchard_core::graph::NavGraph;
 use orchard_core::io::ReadOptions;
 use orchard_core::pipeline::{process, PipelineError, ProcessOutput, ProcessParams, Stage};
@@ -178,8 +180,7 @@ pub fn run(input: &RunInput, progress: &Progress<'_>) -> Result<RunOutput, RunEr
         let t = done_so_far.lock().map(|t| timings_json(&t)).unwrap_or_default();
         progress(stage.name(), overall, t)
     };
-    let detector = detect::default_detector();
-    let out = match process(&cloud, &input.params, detector.as_ref(), &stage_progress) {
+    let out = match process(&cloud, &input.params, shared_detector(), &stage_progress) {
         Ok(out) => out,
         Err(PipelineError::Cancelled { .. }) => return Err(RunError::Cancelled),
         Err(e) => return Err(failed(&e)),
@@ -193,6 +194,25 @@ pub fn run(input: &RunInput, progress: &Progress<'_>) -> Result<RunOutput, RunEr
     let output = records(&out, &cloud, input, timings_json(&timings))?;
     timings.push(("write".to_owned(), t.elapsed().as_secs_f64()));
     Ok(RunOutput { timings_json: timings_json(&timings), timings, ..output })
+}
+
+/// The detector every job of this process uses: the shipped 3D-ODN weights,
+/// parsed on first use (about 3.6 MB) and then shared by the worker threads.
+/// Detection takes `&self` and the network keeps no state between calls, so
+/// jobs on two workers may run it at the same time. Falls back to the
+/// canopy-height baseline as [`orchard_core::detect::default_detector`] does
+/// (its name in the job's report says so).
+pub fn shared_detector() -> &'static (dyn TreeDetector + Send + Sync) {
+    static DETECTOR: OnceLock<Box<dyn TreeDetector + Send + Sync>> = OnceLock::new();
+    DETECTOR
+        .get_or_init(|| match OdnDetector::shipped() {
+            Ok(d) => Box::new(d),
+            Err(err) => {
+                tracing::error!(cause = %err, "the shipped detector weights do not load; using the canopy-height baseline");
+                Box::new(ChmParams::default())
+            }
+        })
+        .as_ref()
 }
 
 /// The records and documents of a finished run, map frame.

@@ -8,5 +8,6 @@ mod errors;
 mod fleet;
 mod helpers;
 mod ops;
+mod pipeline;
 mod recording;
 mod spec;

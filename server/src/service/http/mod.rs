@@ -17,6 +17,7 @@ use std::time::Duration;
 use axum::routing::{get, MethodRouter};
 use axum::Router;
 use sqlx::SqlitePool;
+use tower_http::compression::predicate::{And, DefaultPredicate, Predicate as _, SizeAbove};
 use tower_http::compression::CompressionLayer;
 use tower_http::trace::TraceLayer;
 
@@ -95,7 +96,7 @@ pub fn app(state: AppState) -> Router {
         .fallback(|uri: axum::http::Uri| async move { AppError::NoRoute(uri.path().to_owned()) })
         .layer(axum::middleware::from_fn_with_state(state.clone(), super::auth::authenticate))
         .layer(axum::middleware::from_fn(log_internal_errors))
-        .layer(CompressionLayer::new())
+        .layer(compression())
         .layer(axum::middleware::from_fn_with_state(Arc::clone(&state.metrics), super::metrics::track_requests))
         .layer(
             TraceLayer::new_for_http()
@@ -104,6 +105,20 @@ pub fn app(state: AppState) -> Router {
         )
         .layer(tower_http::timeout::TimeoutLayer::with_status_code(axum::http::StatusCode::REQUEST_TIMEOUT, Duration::from_secs(3600)))
         .with_state(state)
+}
+
+/// Responses smaller than this many bytes are sent as they are: for a route
+/// answer (about 2 KB) compressing costs more CPU than it saves on any link
+/// (Brotli was most of the server's time under route load).
+pub const COMPRESS_MIN_BYTES: u16 = 8 * 1024;
+
+/// The response compression every route gets: gzip, Brotli or zstd, as the
+/// client's `Accept-Encoding` asks, at tower-http's default levels, for
+/// bodies of at least [`COMPRESS_MIN_BYTES`] (or of unknown length) that are
+/// not images or event streams.
+#[must_use]
+pub fn compression() -> CompressionLayer<And<DefaultPredicate, SizeAbove>> {
+    CompressionLayer::new().compress_when(DefaultPredicate::new().and(SizeAbove::new(COMPRESS_MIN_BYTES)))
 }
 
 async fn health() -> axum::Json<serde_json::Value> {

@@ -239,12 +239,13 @@ pub fn check(graph: &NavGraph, plans: &[RobotPlan], params: &CheckParams) -> Vec
                         out.push(Conflict { kind: ConflictKind::TooClose, robots: vec![plans[i].robot.clone(), plans[j].robot.clone()], t_s: t, at: a });
                     }
                 }
-                if let (Some((ka, sa)), Some((kb, sb))) = (lane[i], lane[j]) {
-                    if ka == kb && sa * sb < 0.0 {
-                        now_head_on.insert((i, j));
-                        if !head_on.contains(&(i, j)) {
-                            out.push(Conflict { kind: ConflictKind::HeadOn, robots: vec![plans[i].robot.clone(), plans[j].robot.clone()], t_s: t, at: a });
-                        }
+                if let (Some((ka, sa)), Some((kb, sb))) = (lane[i], lane[j])
+                    && ka == kb
+                    && sa * sb < 0.0
+                {
+                    now_head_on.insert((i, j));
+                    if !head_on.contains(&(i, j)) {
+                        out.push(Conflict { kind: ConflictKind::HeadOn, robots: vec![plans[i].robot.clone(), plans[j].robot.clone()], t_s: t, at: a });
                     }
                 }
             }

@@ -484,7 +484,7 @@ impl FleetPlanner {
             return Err(format!("{} goals; at most {MAX_GOALS}", r.goals.len()));
         }
         let speed = r.speed_mps.unwrap_or(f32::INFINITY);
-        if !(speed > 0.05) {
+        if speed.is_nan() || speed <= 0.05 {
             return Err(format!("speed_mps is {speed}, expected more than 0.05 m/s"));
         }
         for (name, v) in [("earliest_start_s", r.earliest_start_s), ("dwell_s", r.dwell_s)] {
@@ -548,17 +548,19 @@ impl FleetPlanner {
     }
 
     /// Every robot planned alone on an empty table, with the cells of its
-    /// plan (sorted).
-    fn alone(&self, router: &Router, req: &FleetRequest, ctxs: &[Vec<Ctx>]) -> Result<(Vec<RobotPlan>, Vec<Vec<u32>>), FleetError> {
+    /// plan (sorted) and those where it parks.
+    #[expect(clippy::type_complexity, reason = "private, three parallel vectors")]
+    fn alone(&self, router: &Router, req: &FleetRequest, ctxs: &[Vec<Ctx>]) -> Result<(Vec<RobotPlan>, Vec<Vec<u32>>, Vec<Vec<u32>>), FleetError> {
         let table = Table::new(self.grid.len());
         let mut issues = Vec::new();
-        let (mut out, mut cells) = (Vec::new(), Vec::new());
+        let (mut out, mut cells, mut parks) = (Vec::new(), Vec::new(), Vec::new());
         for (i, r) in req.robots.iter().enumerate() {
             #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
             let me = i as u32;
             match Searcher::new(self, router, &table, me, r).plan(&ctxs[i]) {
                 Ok(p) => {
                     cells.push(p.cells(self));
+                    parks.push(p.parked_cells().to_vec());
                     out.push(p.into_plan(r, 0.0));
                 }
                 Err(reason) => issues.push(RobotIssue { robot: r.id.clone(), reason }),
@@ -568,7 +570,7 @@ impl FleetPlanner {
             for p in &mut out {
                 p.independent_s = p.total_time_s;
             }
-            Ok((out, cells))
+            Ok((out, cells, parks))
         } else {
             Err(FleetError::Robots(issues))
         }
@@ -589,7 +591,7 @@ impl FleetPlanner {
         }
         let legs = self.prepare(router, req)?;
         let ctxs = self.contexts(router, req, &legs)?;
-        let (indep, route_cells) = self.alone(router, req, &ctxs)?;
+        let (indep, route_cells, park_cells) = self.alone(router, req, &ctxs)?;
         let n = req.robots.len();
         if req.moving.len() > MAX_ROBOTS {
             return Err(FleetError::Invalid(format!("{} moving robots; at most {MAX_ROBOTS}", req.moving.len())));
@@ -601,7 +603,7 @@ impl FleetPlanner {
             self.reserve_moving(&mut base, m, moving_id(k))?;
         }
         let start_cells: Vec<Vec<u32>> = req.robots.iter().map(|r| self.grid.disc_cells([r.start.x, r.start.y])).collect();
-        let mut order = self.initial_order(req, &indep);
+        let mut order = initial_order(&indep, &route_cells, &start_cells, &park_cells);
         let mut tried: HashSet<Vec<usize>> = HashSet::new();
         // The previous order, its plans and its start rule: robots in the
         // common prefix of two orders get the same plans, so they are kept.
@@ -718,48 +720,44 @@ impl FleetPlanner {
         Ok(())
     }
 
-    /// Kahn's order on "must go before": a robot whose start lies on
-    /// another's independent path goes before it, a robot whose final goal
-    /// lies on another's path after it; ties and cycles by longer
-    /// independent time first.
-    fn initial_order(&self, req: &FleetRequest, indep: &[RobotPlan]) -> Vec<usize> {
-        let n = req.robots.len();
-        let mut before: Vec<Vec<usize>> = vec![Vec::new(); n];
-        let mut indeg = vec![0usize; n];
-        let near = |path: &[TimedPose], q: Pose| path.iter().any(|p| (p.x - q.x).hypot(p.y - q.y) < self.min_spacing_m());
-        for i in 0..n {
-            let s = req.robots[i].start;
-            let goal = indep[i].rests.last().copied().unwrap_or(s);
-            for j in 0..n {
-                if i == j {
-                    continue;
-                }
-                // i stands on j's way: i leaves first.
-                if near(&indep[j].path, s) {
-                    before[i].push(j);
-                    indeg[j] += 1;
-                }
-                // i parks on j's way: j passes first.
-                if near(&indep[j].path, goal) {
-                    before[j].push(i);
-                    indeg[i] += 1;
-                }
+}
+
+/// Kahn's order on "must go before": a robot whose start lies on another's
+/// independent way (`route` cells) goes before it, a robot that parks on
+/// another's way after it; ties and cycles by longer independent time
+/// first.
+fn initial_order(indep: &[RobotPlan], route: &[Vec<u32>], start: &[Vec<u32>], park: &[Vec<u32>]) -> Vec<usize> {
+    let n = indep.len();
+    let mut before: Vec<Vec<usize>> = vec![Vec::new(); n];
+    let mut indeg = vec![0usize; n];
+    let on = |cells: &[u32], way: &[u32]| cells.iter().any(|c| way.binary_search(c).is_ok());
+    for i in 0..n {
+        for j in (0..n).filter(|&j| j != i) {
+            // i stands on j's way: i leaves first.
+            if on(&start[i], &route[j]) {
+                before[i].push(j);
+                indeg[j] += 1;
+            }
+            // i parks on j's way: j passes first.
+            if on(&park[i], &route[j]) {
+                before[j].push(i);
+                indeg[i] += 1;
             }
         }
-        let key = |i: usize| std::cmp::Reverse(ordered(indep[i].total_time_s));
-        let mut order = Vec::with_capacity(n);
-        let mut done = vec![false; n];
-        while order.len() < n {
-            let pick = (0..n).filter(|&i| !done[i] && indeg[i] == 0).min_by_key(|&i| key(i)).or_else(|| (0..n).filter(|&i| !done[i]).min_by_key(|&i| key(i)));
-            let Some(i) = pick else { break };
-            done[i] = true;
-            order.push(i);
-            for &j in &before[i] {
-                indeg[j] = indeg[j].saturating_sub(1);
-            }
-        }
-        order
     }
+    let key = |i: usize| std::cmp::Reverse(ordered(indep[i].total_time_s));
+    let mut order = Vec::with_capacity(n);
+    let mut done = vec![false; n];
+    while order.len() < n {
+        let pick = (0..n).filter(|&i| !done[i] && indeg[i] == 0).min_by_key(|&i| key(i)).or_else(|| (0..n).filter(|&i| !done[i]).min_by_key(|&i| key(i)));
+        let Some(i) = pick else { break };
+        done[i] = true;
+        order.push(i);
+        for &j in &before[i] {
+            indeg[j] = indeg[j].saturating_sub(1);
+        }
+    }
+    order
 }
 
 /// The next priority order after the robots `failed` found no plan in

@@ -85,8 +85,9 @@ struct Macro {
     dest: u32,
     /// It ends at the leg's goal.
     terminal: bool,
-    /// `(cell, enter, leave)` from the departure, one per cell (a cell swept
-    /// twice is held from its first entry to its last exit).
+    /// `(cell, enter, leave)` from the departure, motion by motion (cells
+    /// shared by neighbouring edges appear once per edge: merging them costs
+    /// more than checking them twice).
     entries: Vec<(u32, f64, f64)>,
     /// Driving time, seconds.
     duration: f64,
@@ -391,7 +392,7 @@ impl<'a> Searcher<'a> {
                 }
             }
         }
-        forbidden.sort_by(|x, y| x.0.total_cmp(&y.0));
+        forbidden.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
         let mut cand = t;
         for &(lo, hi) in &forbidden {
             if lo >= cand {
@@ -464,22 +465,11 @@ impl<'a> Searcher<'a> {
             entries.extend(sw.offsets(v).map(|(c, a, b)| (c, tau + a, tau + b)));
             tau += sw.duration(v);
         }
-        entries.sort_unstable_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)));
-        entries.dedup_by(|later, first| {
-            if later.0 == first.0 {
-                first.1 = first.1.min(later.1);
-                first.2 = first.2.max(later.2);
-                true
-            } else {
-                false
-            }
-        });
         Macro { motions: motions.to_vec(), dest, terminal, entries, duration: tau }
     }
 
     /// SIPP from the leg's start (standing there since `since`, free to
     /// leave from `t`) to its end. Returns the events and the arrival.
-    #[expect(clippy::too_many_lines, reason = "one search loop, read top to bottom")]
     fn search(&mut self, ctx: &Ctx, since: f64, t: f64) -> Result<(Vec<Event>, f64, Pose), String> {
         let horizon = self.fp.params.horizon_s;
         let mut cache: HashMap<u32, Vec<(f64, f64)>> = HashMap::new();

@@ -255,7 +255,7 @@ impl Table {
         for &c in cells {
             busy.extend(self.holds(c, me).map(|h| (h.t0 - margin, h.t1 + margin)));
         }
-        busy.sort_by(|a, b| a.0.total_cmp(&b.0));
+        busy.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
         let mut free = Vec::new();
         let mut t = f64::NEG_INFINITY;
         for &(a, b) in busy.iter() {

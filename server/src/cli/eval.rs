@@ -164,7 +164,7 @@ fn eval_detect(args: &EvalDetectArgs) -> anyhow::Result<()> {
     }
     let bev = odn.header().bev;
     println!("detector 3d-odn {} (local map {} m, {} cells, stride {} m); baseline chm-maxima", odn.header().config.name(), bev.tile_size_m, bev.cells, bev.stride_m);
-    println!("{:<28} {:>6} {:>6} | {:>6} {:>6} {:>6} {:>6} {:>6} {}", "family / detector", "trees", "found", "mIoU", "AP50", "P50", "R50", "F1", "ms per local map (features, total)");
+    println!("{:<28} {:>6} {:>6} | {:>6} {:>6} {:>6} {:>6} {:>6} ms per local map (features, total)", "family / detector", "trees", "found", "mIoU", "AP50", "P50", "R50", "F1");
     // (family, keep, density, scored) for the density report.
     let mut by_density: Vec<(Family, f32, Scored)> = Vec::new();
     for family in args.families.clone().unwrap_or_else(|| Family::ALL.to_vec()) {

@@ -11,7 +11,7 @@ use orchard_core::graph::{build, dubins::wrap, EdgeClass, GraphParams, NavGraph,
 use orchard_core::pipeline::{process, ProcessParams, Stage};
 use orchard_core::route::{End, Goal, Route, RouteError, RouteQuery, Router};
 use orchard_core::rows::{find_rows, polyline_dist, rows_from_lines, RowError, RowMap, RowParams, RowTree};
-use orchard_core::semantic::{CellState, Occupancy};
+use orchard_core::semantic::Occupancy;
 use orchard_core::synth::{generate_scene, scan, Family, LidarParams, Scene, SceneParams};
 
 fn scene(family: Family, seed: u64) -> Scene {
@@ -19,15 +19,12 @@ fn scene(family: Family, seed: u64) -> Scene {
 }
 
 fn row_trees(s: &Scene) -> Vec<RowTree> {
-    s.trees.iter().map(|t| RowTree { id: t.id, xy: t.trunk, crown_diameter_m: t.crown_diameter_m }).collect()
+    s.row_trees()
 }
 
 /// The simulator's traversable grid as an occupancy grid.
 fn truth_grid(s: &Scene) -> Occupancy {
-    let t = s.traversable(0.25);
-    let g = &t.grid;
-    let cells = t.cells.iter().flat_map(|r| r.bytes().map(|b| if b == b'1' { CellState::Free } else { CellState::Occupied })).collect();
-    Occupancy::from_cells(g.origin, g.cell_m, g.cols, g.rows, cells, Vec::new()).expect("grid")
+    s.traversable(0.25).occupancy().expect("grid")
 }
 
 /// Truth rows with at least `min` trees.

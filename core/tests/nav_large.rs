@@ -9,7 +9,7 @@ use std::collections::{BTreeSet, VecDeque};
 
 use orchard_core::graph::{build, GraphParams, NavGraph, NodeKind, VehicleProfile};
 use orchard_core::rows::{find_rows, RowMap, RowParams, RowTree};
-use orchard_core::semantic::{CellState, Occupancy};
+use orchard_core::semantic::Occupancy;
 use orchard_core::synth::{generate_scene, Family, Scene, SceneParams};
 
 /// A 215 m structured block like the benchmark's (`benches/route.rs` uses seed 11).
@@ -18,15 +18,12 @@ fn large_scene(seed: u64) -> Scene {
 }
 
 fn row_trees(s: &Scene) -> Vec<RowTree> {
-    s.trees.iter().map(|t| RowTree { id: t.id, xy: t.trunk, crown_diameter_m: t.crown_diameter_m }).collect()
+    s.row_trees()
 }
 
 /// The simulator's traversable grid at `cell_m`, as an occupancy grid.
 fn truth_grid(s: &Scene, cell_m: f32) -> Occupancy {
-    let t = s.traversable(cell_m);
-    let g = &t.grid;
-    let cells = t.cells.iter().flat_map(|r| r.bytes().map(|b| if b == b'1' { CellState::Free } else { CellState::Occupied })).collect();
-    Occupancy::from_cells(g.origin, g.cell_m, g.cols, g.rows, cells, Vec::new()).expect("grid")
+    s.traversable(cell_m).occupancy().expect("grid")
 }
 
 /// Nodes reachable from `from`, following edges forward or backward.

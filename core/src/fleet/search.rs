@@ -378,6 +378,9 @@ impl<'a> Searcher<'a> {
     /// (ending, if `park` is given, by standing at its destination for that
     /// long) meets no other robot.
     fn earliest(&mut self, ctx: &Ctx, mac: &Macro, park: Option<f64>, t: f64, latest: f64) -> Option<f64> {
+        if self.table.is_empty() {
+            return (t <= latest && t.is_finite()).then_some(t);
+        }
         let mut forbidden = std::mem::take(&mut self.forbidden);
         forbidden.clear();
         let tau = mac.duration;

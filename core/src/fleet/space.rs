@@ -234,6 +234,11 @@ impl Table {
         self.lists[*slot as usize].push(Hold { t0, t1, robot });
     }
 
+    /// Whether nobody holds anything (a robot planned alone).
+    pub(super) fn is_empty(&self) -> bool {
+        self.lists.len() == 1
+    }
+
     /// Holds on `cell` by robots other than `me`.
     pub(super) fn holds(&self, cell: u32, me: u32) -> impl Iterator<Item = &Hold> + '_ {
         self.lists[self.slot[cell as usize] as usize].iter().filter(move |h| h.robot != me)

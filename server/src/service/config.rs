@@ -36,6 +36,19 @@ pub enum LogFormat {
     Json,
 }
 
+/// CPU priority of pipeline work (`--job-priority`, `ORCHARD_JOB_PRIORITY`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum JobPriority {
+    /// Below the API's threads (nice 19 on Linux): route queries stay fast
+    /// while a map is processed; jobs still get every idle cycle.
+    Low,
+    /// The same as the API's threads.
+    Normal,
+}
+
+/// Default CPU priority of pipeline work.
+pub const DEFAULT_JOB_PRIORITY: JobPriority = JobPriority::Low;
+
 /// Settings of `orchard serve`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Config {
@@ -70,6 +83,9 @@ pub struct Config {
     /// Refuse clouds whose header claims more points than this.
     #[arg(long, env = "ORCHARD_MAX_POINTS", default_value_t = orchard_core::io::DEFAULT_MAX_POINTS)]
     pub max_points: u64,
+    /// CPU priority of pipeline work (job threads and the thread pool they use).
+    #[arg(long, env = "ORCHARD_JOB_PRIORITY", value_enum, default_value_t = DEFAULT_JOB_PRIORITY)]
+    pub job_priority: JobPriority,
 }
 
 impl Config {
@@ -87,6 +103,7 @@ impl Config {
             shutdown_grace_secs: 5,
             full_validation_bytes: DEFAULT_FULL_VALIDATION_BYTES,
             max_points: orchard_core::io::DEFAULT_MAX_POINTS,
+            job_priority: DEFAULT_JOB_PRIORITY,
         }
     }
 

@@ -24,6 +24,7 @@ pub mod graphs;
 pub mod http;
 pub mod metrics;
 pub mod pipeline;
+pub mod priority;
 pub mod queue;
 pub mod upload;
 
@@ -68,6 +69,7 @@ impl Application {
         let loaded = graphs.warm(&db).await.map_err(|e| anyhow::anyhow!("loading graphs: {e}"))?;
         let listener = TcpListener::bind(config.bind).await.with_context(|| format!("binding {}", config.bind))?;
         let workers = config.worker_count();
+        priority::init_pipeline_pool(config.job_priority);
         let key_count = keys.count().await;
         let state = http::AppState {
             db,

@@ -20,7 +20,7 @@ use anyhow::Context as _;
 use sqlx::SqlitePool;
 use tokio::sync::{broadcast, mpsc, oneshot, Notify};
 
-use super::config::Config;
+use super::config::{Config, JobPriority};
 use super::db;
 use super::db::jobs::JobRow;
 use super::graphs::GraphCache;
@@ -270,10 +270,14 @@ impl Worker {
         let stopping = Arc::clone(&self.queue.inner.stopping);
         // The job's span, so the pipeline thread's logs carry the job and map ids.
         let span = tracing::Span::current();
+        let low = self.config.job_priority == JobPriority::Low;
         std::thread::Builder::new()
             .name(format!("orchard-job-{}", self.index))
             .spawn(move || {
                 let _entered = span.enter();
+                if low && let Err(e) = super::priority::lower_current_thread() {
+                    tracing::warn!(cause = %e, "could not lower the job thread's priority");
+                }
                 let progress = move |stage: &str, overall: f64, timings: String| {
                     let _ = progress_tx.send((stage.to_owned(), overall, timings));
                     !cancel.load(Ordering::SeqCst) && !stopping.load(Ordering::SeqCst)

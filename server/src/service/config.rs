@@ -103,7 +103,10 @@ impl Config {
             shutdown_grace_secs: 5,
             full_validation_bytes: DEFAULT_FULL_VALIDATION_BYTES,
             max_points: orchard_core::io::DEFAULT_MAX_POINTS,
-            job_priority: DEFAULT_JOB_PRIORITY,
+            // Tests poll jobs beside other tests' work; at the lowest
+            // priority a busy machine would starve them (the priority has
+            // its own test, `tests/priority.rs`).
+            job_priority: JobPriority::Normal,
         }
     }
 

@@ -722,6 +722,11 @@ impl FleetPlanner {
 
 }
 
+/// Whether any of `cells` lies on `way` (sorted cells).
+fn touches(cells: &[u32], way: &[u32]) -> bool {
+    cells.iter().any(|c| way.binary_search(c).is_ok())
+}
+
 /// Kahn's order on "must go before": a robot whose start lies on another's
 /// independent way (`route` cells) goes before it, a robot that parks on
 /// another's way after it; ties and cycles by longer independent time
@@ -730,16 +735,15 @@ fn initial_order(indep: &[RobotPlan], route: &[Vec<u32>], start: &[Vec<u32>], pa
     let n = indep.len();
     let mut before: Vec<Vec<usize>> = vec![Vec::new(); n];
     let mut indeg = vec![0usize; n];
-    let on = |cells: &[u32], way: &[u32]| cells.iter().any(|c| way.binary_search(c).is_ok());
     for i in 0..n {
         for j in (0..n).filter(|&j| j != i) {
             // i stands on j's way: i leaves first.
-            if on(&start[i], &route[j]) {
+            if touches(&start[i], &route[j]) {
                 before[i].push(j);
                 indeg[j] += 1;
             }
             // i parks on j's way: j passes first.
-            if on(&park[i], &route[j]) {
+            if touches(&park[i], &route[j]) {
                 before[j].push(i);
                 indeg[i] += 1;
             }
@@ -769,7 +773,7 @@ fn initial_order(indep: &[RobotPlan], route: &[Vec<u32>], start: &[Vec<u32>], pa
 fn reorder(order: &[usize], failed: &[(usize, String)], found: &[Option<Found>], route: &[Vec<u32>], start: &[Vec<u32>], tried: &HashSet<Vec<usize>>) -> Vec<usize> {
     let mut next = order.to_vec();
     for &(i, _) in failed {
-        let on_way = |cells: &[u32]| cells.iter().any(|c| route[i].binary_search(c).is_ok());
+        let on_way = |cells: &[u32]| touches(cells, &route[i]);
         let Some(pi) = next.iter().position(|&x| x == i) else { continue };
         let anchor = next[..pi].iter().copied().find(|&j| found[j].as_ref().is_some_and(|f| on_way(f.parked_cells())));
         let starters: Vec<usize> = next[pi + 1..].iter().copied().filter(|&j| on_way(&start[j])).collect();

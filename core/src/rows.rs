@@ -29,8 +29,8 @@
 //!    spacing is the median distance between neighbouring rows.
 //! 4. Row polylines are moving averages of three trees, with the first and
 //!    last tree as ends. Corridors run midway between neighbouring rows
-//!    (half a spacing outside the outer rows; past the end of the shorter
-//!    row, midway to its line extended), extended past the row ends.
+//!    (half a spacing outside the outer rows and past the end of the
+//!    shorter row), extended past the row ends.
 //! 5. At each corridor end, the headland depth is the free run on the
 //!    traversability grid beyond the corridor end, outward.
 //!
@@ -638,6 +638,16 @@ fn extended_dist(p: [f32; 2], line: &[[f32; 2]]) -> f32 {
     best
 }
 
+/// Whether `p` lies past either end of `line` (beyond the perpendicular at
+/// the end vertex, along the end segment).
+fn past_ends(p: [f32; 2], line: &[[f32; 2]]) -> bool {
+    let n = line.len();
+    if n < 2 {
+        return false;
+    }
+    dot(sub(p, line[0]), sub(line[0], line[1])) > 0.0 || dot(sub(p, line[n - 1]), sub(line[n - 1], line[n - 2])) > 0.0
+}
+
 /// Median over `a`'s vertices of the distance to `b`, where they overlap.
 fn row_distance(a: &[[f32; 2]], b: &[[f32; 2]]) -> f32 {
     let mut d: Vec<f32> = a.iter().map(|&p| polyline_dist(p, b)).collect();
@@ -674,12 +684,13 @@ fn corridors(rows: &[TreeRow], gaps: &[f32], spacing: Option<f32>, dir: [f32; 2]
             for (i, &v) in row.polyline.iter().enumerate() {
                 let n = normal_at(&row.polyline, i, normal);
                 let n = [n[0] * sign, n[1] * sign];
-                // Across to the other row, or to its line extended past its
-                // ends: beyond the end of a shorter row the centre line keeps
-                // running midway instead of bending round that row's end.
+                // Halfway across to the other row beside it; past the other
+                // row's ends, half a row spacing out. (Not midway to the other
+                // row's line extended: rows curve, so a long extension drifts
+                // towards this row and would put the centre line in its crowns.)
                 let d = other.map_or(half, |o| {
                     let d = extended_dist(v, &o.polyline);
-                    if d < 3.0 * half { 0.5 * d } else { half }
+                    if d < 3.0 * half && !past_ends(v, &o.polyline) { 0.5 * d } else { half }
                 });
                 pts.push(offset(v, n, d));
             }

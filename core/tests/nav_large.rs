@@ -65,26 +65,36 @@ fn disconnected(g: &NavGraph) -> (usize, usize, BTreeSet<u32>, usize) {
     (not_reached, not_reaching, corridors, access.len())
 }
 
-fn check(s: &Scene, m: &RowMap, grid: &Occupancy, vehicle: VehicleProfile, label: &str) {
+/// What is wrong with the graph of one block for one profile, if anything.
+fn problem(s: &Scene, m: &RowMap, grid: &Occupancy, vehicle: VehicleProfile, label: &str) -> Option<String> {
     let g = build(m, &row_trees(s), Some(grid), [0.0; 3], &GraphParams { vehicle, ..GraphParams::default() }).expect("graph");
     let (not_reached, not_reaching, corridors, n) = disconnected(&g);
-    assert!(
-        not_reached == 0 && not_reaching == 0,
-        "{label} {:?}: of {n} access points, {not_reached} are not reached from and {not_reaching} do not reach access point 0; \
-         corridors {corridors:?} of {}",
-        vehicle.kind,
-        m.corridors.len(),
-    );
+    (not_reached > 0 || not_reaching > 0).then(|| {
+        format!(
+            "{label} {:?}: of {n} access points, {not_reached} are not reached from and {not_reaching} do not reach access point 0; \
+             corridors {corridors:?} of {}",
+            vehicle.kind,
+            m.corridors.len(),
+        )
+    })
 }
 
-fn check_block(seed: u64) {
+/// Problems of one block, both profiles.
+fn block_problems(seed: u64) -> Vec<String> {
     let s = large_scene(seed);
     let grid = truth_grid(&s, 0.1);
     let m = find_rows(&row_trees(&s), Some(&grid), &RowParams::default()).expect("rows");
     assert!(m.rows.len() >= 30 && s.trees.len() >= 1000, "seed {seed}: {} rows, {} trees: not a large block", m.rows.len(), s.trees.len());
-    for vehicle in [VehicleProfile::differential_drive(), VehicleProfile::ackermann()] {
-        check(&s, &m, &grid, vehicle, &format!("seed {seed}"));
-    }
+    [VehicleProfile::differential_drive(), VehicleProfile::ackermann()]
+        .into_iter()
+        .filter_map(|vehicle| problem(&s, &m, &grid, vehicle, &format!("seed {seed}")))
+        .collect()
+}
+
+/// Checks every block and reports all problems at once.
+fn check_blocks(seeds: &[u64]) {
+    let problems: Vec<String> = seeds.iter().flat_map(|&seed| block_problems(seed)).collect();
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
 }
 
 /// The benchmark's block: a fragment of one row (trees its tracking
@@ -92,20 +102,20 @@ fn check_block(seed: u64) {
 /// edges, and the headland is cut at a corner.
 #[test]
 fn every_access_point_reaches_every_other_on_the_bench_block() {
-    check_block(11);
+    check_blocks(&[11]);
 }
 
 #[test]
 fn every_access_point_reaches_every_other_on_more_large_blocks() {
-    for seed in [14, 15] {
-        check_block(seed);
-    }
+    check_blocks(&[14, 15]);
 }
 
+/// Blocks whose rows meet the block's edge at a slant, so corridors end in a
+/// shallow wedge of headland: on 12 and 13 a lane runs into the edge past
+/// the row beside it (once with its end inside a crown, when the centre line
+/// followed a drifting extension of the shorter row); on 21 a bin stands at
+/// a corridor's end, so its turn-around point lies off to the side.
 #[test]
-#[ignore = "known gap: corner corridors whose end lies in the side headland (outward along the block's edge, an obstacle at the end point) still lack headland links"]
 fn every_access_point_reaches_every_other_on_corner_heavy_blocks() {
-    for seed in [12, 13] {
-        check_block(seed);
-    }
+    check_blocks(&[12, 13, 21]);
 }

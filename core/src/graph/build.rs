@@ -16,6 +16,16 @@ const FALLBACK_REACH_M: f32 = 25.0;
 /// How many corridors a headland segment between turn-around points may
 /// pass, where the corridor ends between have none or the way is blocked.
 const TP_SKIP: usize = 4;
+/// How far from a corridor end a turn-around point off its straight line
+/// out may lie, metres.
+const SIDE_SEARCH_M: f32 = 6.0;
+/// Ackermann bridges out of cut-off lane stretches: how far the lane node
+/// joined may lie, metres; how many of the nearest are tried; the straight
+/// runs tried before and after the turn, metres; rounds of repair.
+const BRIDGE_RADIUS_M: f32 = 30.0;
+const BRIDGE_CANDIDATES: usize = 16;
+const BRIDGE_RUNS_M: [f32; 5] = [0.0, 2.0, 4.0, 6.0, 8.0];
+const BRIDGE_ROUNDS: usize = 4;
 
 /// Builds the navigation graph (see the module docs).
 ///
@@ -189,23 +199,29 @@ impl<'a> Builder<'a> {
         // Turn-around point per (corridor, end).
         let mut tps: Vec<[Option<[f32; 2]>; 2]> = vec![[None, None]; n_corr];
         for (k, c) in self.rows.corridors.iter().enumerate() {
+            let tp_ok = |p: [f32; 2]| {
+                let disc_ok = self.grid.is_none_or(|g| g.disc_is_free(p[0], p[1], r));
+                // Past both bounding rows' ends by the crown and the pivot circle, so the
+                // headland segments between neighbouring turn-around points clear them too.
+                let past_ends = [c.right_row, c.left_row].into_iter().flatten().all(|id| {
+                    let row = &self.g.rows[id as usize];
+                    row_clearance(p, &row.polyline).1 >= row.half_width_m + r
+                });
+                disc_ok && past_ends && self.g.rows.iter().all(|row| polyline_dist(p, &row.polyline) >= row.half_width_m + r)
+            };
             for (e, end) in c.ends.iter().enumerate() {
                 let (s, co) = end.outward.sin_cos();
                 let mut d = 0.0;
                 while d + r <= end.headland_depth_m.max(0.0) + 1e-3 {
                     let p = [end.point[0] + co * d, end.point[1] + s * d];
-                    let disc_ok = self.grid.is_none_or(|g| g.disc_is_free(p[0], p[1], r));
-                    // Past both bounding rows' ends by the crown and the pivot circle, so the
-                    // headland segments between neighbouring turn-around points clear them too.
-                    let past_ends = [c.right_row, c.left_row].into_iter().flatten().all(|id| {
-                        let row = &self.g.rows[id as usize];
-                        row_clearance(p, &row.polyline).1 >= row.half_width_m + r
-                    });
-                    if disc_ok && past_ends && self.g.rows.iter().all(|row| polyline_dist(p, &row.polyline) >= row.half_width_m + r) {
+                    if tp_ok(p) {
                         tps[k][e] = Some(p);
                         break;
                     }
                     d += TP_STEP_M;
+                }
+                if tps[k][e].is_none() {
+                    tps[k][e] = self.side_turn_around(end.point, end.outward, &tp_ok);
                 }
             }
         }
@@ -272,6 +288,34 @@ impl<'a> Builder<'a> {
                 }
             }
         }
+    }
+
+    /// Differential drive: a turn-around point off the straight line out of
+    /// a corridor end, where that line is blocked or too short (an obstacle
+    /// at the end, a headland cut diagonally by the block's edge). The
+    /// nearest point within [`SIDE_SEARCH_M`] and 90 degrees either side of
+    /// outward that passes `ok` and that a straight, clear segment reaches.
+    fn side_turn_around(&self, from: [f32; 2], outward: f32, ok: &impl Fn([f32; 2]) -> bool) -> Option<[f32; 2]> {
+        let hw = self.vehicle.half_width_m();
+        let mut rho = TP_STEP_M;
+        while rho <= SIDE_SEARCH_M {
+            // Angles nearest outward first, about one step apart along the arc.
+            let da = TP_STEP_M / rho;
+            #[expect(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "a few dozen steps")]
+            let n = (std::f32::consts::FRAC_PI_2 / da).floor() as u32;
+            for i in 0..=n {
+                #[expect(clippy::cast_precision_loss, reason = "a few dozen steps")]
+                let a = i as f32 * da;
+                for h in [outward + a, outward - a] {
+                    let p = [from[0] + rho * h.cos(), from[1] + rho * h.sin()];
+                    if ok(p) && self.pieces_clear(&[Piece::Line { from, to: p }], hw) {
+                        return Some(p);
+                    }
+                }
+            }
+            rho += TP_STEP_M;
+        }
+        None
     }
 
     /// How far past a corridor end the vehicle must drive straight before
@@ -369,19 +413,30 @@ impl<'a> Builder<'a> {
                 }
             }
         }
+        if !self.access_connected() {
+            self.bridge_dead_ends(&ends);
+        }
     }
 
     /// Whether every access point reaches, and is reached from, the first one.
     fn access_connected(&self) -> bool {
+        self.reach_first_access().is_none_or(|(reached, reaching)| {
+            self.g.nodes.iter().all(|nd| nd.kind != NodeKind::Access || (reached[nd.id as usize] && reaching[nd.id as usize]))
+        })
+    }
+
+    /// Per node: whether the first access point reaches it, and whether it
+    /// reaches the first access point (`None` without access points).
+    fn reach_first_access(&self) -> Option<(Vec<bool>, Vec<bool>)> {
         let n = self.g.nodes.len();
-        let Some(first) = self.g.nodes.iter().position(|nd| nd.kind == NodeKind::Access) else { return true };
+        let first = self.g.nodes.iter().position(|nd| nd.kind == NodeKind::Access)?;
         let mut fwd: Vec<Vec<u32>> = vec![Vec::new(); n];
         let mut bwd: Vec<Vec<u32>> = vec![Vec::new(); n];
         for e in &self.g.edges {
             fwd[e.from as usize].push(e.to);
             bwd[e.to as usize].push(e.from);
         }
-        [fwd, bwd].iter().all(|adj| {
+        let seen = |adj: &[Vec<u32>]| {
             let mut seen = vec![false; n];
             seen[first] = true;
             #[expect(clippy::cast_possible_truncation, reason = "graphs are far below 4 billion nodes")]
@@ -394,8 +449,73 @@ impl<'a> Builder<'a> {
                     }
                 }
             }
-            self.g.nodes.iter().all(|nd| nd.kind != NodeKind::Access || seen[nd.id as usize])
-        })
+            seen
+        };
+        Some((seen(&fwd), seen(&bwd)))
+    }
+
+    /// Ackermann: lane stretches still cut off after the headland turns.
+    ///
+    /// Typically a lane running into the block's edge past its last turn,
+    /// where the headland there is too shallow for a turn of the minimum
+    /// radius. Its outermost nodes get a turn, after a longer straight run
+    /// out (or in), to or from the nearest lane node that is connected
+    /// (often the next corridor's lane, round the end of the row between).
+    fn bridge_dead_ends(&mut self, ends: &[LaneEnd]) {
+        for _ in 0..BRIDGE_ROUNDS {
+            let Some((reached, reaching)) = self.reach_first_access() else { return };
+            let mut added = false;
+            for le in ends {
+                let good = if le.exit { &reaching } else { &reached };
+                let cut: Vec<u32> = le.inward.iter().copied().take_while(|&n| !good[n as usize]).collect();
+                added |= cut.iter().any(|&n| self.bridge(n, le.exit, good));
+            }
+            if !added {
+                return;
+            }
+        }
+    }
+
+    /// Adds one turn from lane node `node` (when `exit`; else to it) to (from)
+    /// the nearest connected lane node it clears, trying straight runs of
+    /// several lengths before and after the Dubins path.
+    fn bridge(&mut self, node: u32, exit: bool, good: &[bool]) -> bool {
+        let here = self.g.nodes[node as usize].pose;
+        let mut others: Vec<(f32, u32)> = self
+            .g
+            .nodes
+            .iter()
+            .filter(|nd| matches!(nd.kind, NodeKind::Access | NodeKind::CorridorEnd) && good[nd.id as usize])
+            .map(|nd| ((nd.pose.x - here.x).hypot(nd.pose.y - here.y), nd.id))
+            .filter(|&(d, _)| d <= BRIDGE_RADIUS_M)
+            .collect();
+        others.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let r = self.vehicle.min_turning_radius_m;
+        for &(_, other) in others.iter().take(BRIDGE_CANDIDATES) {
+            let (from, to) = if exit { (node, other) } else { (other, node) };
+            let (a, b) = (self.g.nodes[from as usize].pose, self.g.nodes[to as usize].pose);
+            for da in BRIDGE_RUNS_M {
+                for db in BRIDGE_RUNS_M {
+                    let a2 = Pose::new(a.x + da * a.heading.cos(), a.y + da * a.heading.sin(), a.heading);
+                    let b2 = Pose::new(b.x - db * b.heading.cos(), b.y - db * b.heading.sin(), b.heading);
+                    let Some((turn, _)) = dubins::shortest(a2, b2, r) else { continue };
+                    let mut pieces = Vec::with_capacity(turn.len() + 2);
+                    if da > 0.0 {
+                        pieces.push(Piece::Line { from: [a.x, a.y], to: [a2.x, a2.y] });
+                    }
+                    pieces.extend(turn);
+                    if db > 0.0 {
+                        pieces.push(Piece::Line { from: [b2.x, b2.y], to: [b.x, b.y] });
+                    }
+                    if self.pieces_clear(&pieces, self.vehicle.half_width_m()) {
+                        let row = self.g.nodes[node as usize].row_id;
+                        self.edge(from, to, pieces, EdgeClass::Turn, row, None);
+                        return true;
+                    }
+                }
+            }
+        }
+        false
     }
 
     fn dist(&self, a: u32, b: u32) -> f32 {

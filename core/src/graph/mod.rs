@@ -23,7 +23,9 @@
 //!    two end nodes they are chained in lane order by aisle edges.
 //! 3. Headlands, differential drive: a turn-around point beyond each
 //!    corridor end, pushed out until the vehicle's pivot circle clears the
-//!    row ends and lies on free cells. Arrival and departure nodes there
+//!    row ends and lies on free cells; where that straight line out is
+//!    blocked or too short, the nearest such point within 6 m and 90 degrees
+//!    either side that a clear segment reaches. Arrival and departure nodes there
 //!    (from and to the corridor, and to the neighbouring turn-around points)
 //!    are joined by pivot edges: the only place the vehicle turns on the spot.
 //!    Headland segments join each turn-around point to the next one along
@@ -38,6 +40,11 @@
 //!    node, up to 25 m in. If the access points are still not all mutually
 //!    reachable (a corner, an obstacle in the headland), turns reaching one
 //!    corridor further at a time are added, up to `max(2 * reach, 8)`.
+//!    Lane stretches still cut off (a lane running into the block's edge
+//!    past its last turn, where the headland is too shallow for the minimum
+//!    radius) are bridged: a turn after a longer straight run, to or from
+//!    the nearest connected lane node within 30 m, typically round the end
+//!    of the row beside into the next corridor.
 //!
 //! # Notes
 //! Nodes and edges have ids unique across both (edges are numbered after

@@ -29,9 +29,12 @@
 //!    inside an aisle or a turn. A search step is therefore a *macro*: from
 //!    one wait place through the aisle's access points to the next wait
 //!    place (or to the goal), driven without stopping. Its earliest free
-//!    departure is found in one sweep over the forbidden departure
-//!    intervals of all its cells; a robot thus never enters an aisle it
-//!    cannot leave, and a head-on meeting in a one-way aisle cannot happen.
+//!    departure is found by moving the departure past every hold that
+//!    overlaps the time the macro spends in a cell, until none does (each
+//!    cell's holds are sorted, so the overlapping ones are found by binary
+//!    search; blocks of 8 x 8 cells that nobody holds are skipped whole);
+//!    a robot thus never enters an aisle it cannot leave, and a head-on
+//!    meeting in a one-way aisle cannot happen.
 //! 3. Per robot and goal, A* over (wait place, safe interval) states, the
 //!    cost being arrival time and the heuristic the exact time to the goal
 //!    ignoring other robots (a backward Dijkstra at the robot's speed). The
@@ -533,7 +536,7 @@ impl FleetPlanner {
     /// Every robot's leg contexts (joins, heuristics), or what is wrong with
     /// the robots that have none.
     fn contexts(&self, router: &Router, req: &FleetRequest, legs: &[Vec<Leg>]) -> Result<Vec<Vec<Ctx>>, FleetError> {
-        let table = Table::new(self.grid.len());
+        let table = Table::new(&self.grid);
         let mut issues = Vec::new();
         let mut out = Vec::with_capacity(req.robots.len());
         for (i, r) in req.robots.iter().enumerate() {
@@ -551,7 +554,7 @@ impl FleetPlanner {
     /// plan (sorted) and those where it parks.
     #[expect(clippy::type_complexity, reason = "private, three parallel vectors")]
     fn alone(&self, router: &Router, req: &FleetRequest, ctxs: &[Vec<Ctx>]) -> Result<(Vec<RobotPlan>, Vec<Vec<u32>>, Vec<Vec<u32>>), FleetError> {
-        let table = Table::new(self.grid.len());
+        let table = Table::new(&self.grid);
         let mut issues = Vec::new();
         let (mut out, mut cells, mut parks) = (Vec::new(), Vec::new(), Vec::new());
         for (i, r) in req.robots.iter().enumerate() {
@@ -596,7 +599,7 @@ impl FleetPlanner {
         if req.moving.len() > MAX_ROBOTS {
             return Err(FleetError::Invalid(format!("{} moving robots; at most {MAX_ROBOTS}", req.moving.len())));
         }
-        let mut base = Table::new(self.grid.len());
+        let mut base = Table::new(&self.grid);
         #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
         let moving_id = |k: usize| (n + k) as u32;
         for (k, m) in req.moving.iter().enumerate() {

@@ -85,10 +85,12 @@ struct Macro {
     dest: u32,
     /// It ends at the leg's goal.
     terminal: bool,
-    /// `(cell, enter, leave)` from the departure, motion by motion (cells
-    /// shared by neighbouring edges appear once per edge: merging them costs
-    /// more than checking them twice).
+    /// `(cell, enter, leave)` from the departure, grouped by block of cells
+    /// (cells shared by neighbouring edges appear once per edge: merging
+    /// them costs more than checking them twice).
     entries: Vec<(u32, f64, f64)>,
+    /// `(block, end)`: `entries[previous end..end]` lie in `block`.
+    groups: Vec<(u32, u32)>,
     /// Driving time, seconds.
     duration: f64,
 }
@@ -133,14 +135,13 @@ pub(super) struct Searcher<'a> {
     speed: f32,
     n: u32,
     busy: Vec<(f64, f64)>,
-    forbidden: Vec<(f64, f64)>,
 }
 
 impl<'a> Searcher<'a> {
     pub(super) fn new(fp: &'a FleetPlanner, router: &'a Router, table: &'a Table, me: u32, spec: &'a RobotSpec) -> Self {
         #[expect(clippy::cast_possible_truncation, reason = "node counts fit u32")]
         let n = router.graph().nodes.len() as u32;
-        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new(), forbidden: Vec::new() }
+        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new() }
     }
 
     fn s_place(&self) -> u32 {
@@ -381,32 +382,50 @@ impl<'a> Searcher<'a> {
         if self.table.is_empty() {
             return (t <= latest && t.is_finite()).then_some(t);
         }
-        let mut forbidden = std::mem::take(&mut self.forbidden);
-        forbidden.clear();
         let tau = mac.duration;
         let park_cells = park.map_or(&[][..], |_| self.place_cells(ctx, mac.dest));
         let stay = park.unwrap_or(0.0);
-        let parked = park_cells.iter().map(|&c| (c, tau, tau + stay));
-        for (c, a, b) in mac.entries.iter().copied().chain(parked) {
-            for h in self.table.holds(c, self.me) {
-                let (lo, hi) = (h.t0 - b - TIME_MARGIN_S, h.t1 - a + TIME_MARGIN_S);
-                if hi > t && lo <= latest {
-                    forbidden.push((lo, hi));
+        let (table, me) = (self.table, self.me);
+        // Departure `d` is blocked by a hold on a cell entered at `d + a` and
+        // left at `d + b` (margins added) if they overlap; the departure then
+        // moves to where that hold no longer overlaps, and every departure
+        // in between is blocked by it too. Repeat until nothing blocks.
+        let mut d = t;
+        let push = |d: &mut f64, (c, a, b): (u32, f64, f64)| {
+            // Strictly later only: rounding may leave the window touching
+            // the hold it was moved past.
+            match table.latest_overlap(c, me, *d + a - TIME_MARGIN_S, *d + b + TIME_MARGIN_S) {
+                Some(end) if end - a + TIME_MARGIN_S > *d => {
+                    *d = end - a + TIME_MARGIN_S;
+                    true
+                }
+                _ => false,
+            }
+        };
+        loop {
+            let mut moved = false;
+            let mut from = 0;
+            for &(block, end) in &mac.groups {
+                if table.block_held(block) {
+                    for &e in &mac.entries[from..end as usize] {
+                        moved |= push(&mut d, e);
+                        if !(d <= latest && d.is_finite()) {
+                            return None;
+                        }
+                    }
+                }
+                from = end as usize;
+            }
+            for &c in park_cells {
+                moved |= push(&mut d, (c, tau, tau + stay));
+                if !(d <= latest && d.is_finite()) {
+                    return None;
                 }
             }
-        }
-        forbidden.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
-        let mut cand = t;
-        for &(lo, hi) in &forbidden {
-            if lo >= cand {
-                break;
-            }
-            if hi > cand {
-                cand = hi;
+            if !moved {
+                return (d <= latest && d.is_finite()).then_some(d);
             }
         }
-        self.forbidden = forbidden;
-        (cand <= latest && cand.is_finite()).then_some(cand)
     }
 
     /// The macros leaving `place`: depth-first through places where the
@@ -468,7 +487,19 @@ impl<'a> Searcher<'a> {
             entries.extend(sw.offsets(v).map(|(c, a, b)| (c, tau + a, tau + b)));
             tau += sw.duration(v);
         }
-        Macro { motions: motions.to_vec(), dest, terminal, entries, duration: tau }
+        // Each motion's cells come sorted by block: runs of one block.
+        let grid = &self.fp.grid;
+        let mut groups: Vec<(u32, u32)> = Vec::new();
+        for (i, e) in entries.iter().enumerate() {
+            let b = grid.block_of(e.0);
+            #[expect(clippy::cast_possible_truncation, reason = "a macro's entries fit u32")]
+            let end = i as u32 + 1;
+            match groups.last_mut() {
+                Some(g) if g.0 == b => g.1 = end,
+                _ => groups.push((b, end)),
+            }
+        }
+        Macro { motions: motions.to_vec(), dest, terminal, entries, groups, duration: tau }
     }
 
     /// SIPP from the leg's start (standing there since `since`, free to

@@ -13,6 +13,18 @@ use crate::rows::seg_dist;
 /// Sampling step along an edge when its cells are collected, metres.
 pub(super) const SAMPLE_STEP_M: f32 = 0.1;
 
+/// Side of a block of cells, in cells. The table counts holds per block, so
+/// a search skips a stretch of cells nobody holds without looking at each.
+const BLOCK: usize = 8;
+
+/// The block of cell `c` in a grid `w` cells wide.
+fn block_index(c: u32, w: usize) -> u32 {
+    let c = c as usize;
+    #[expect(clippy::cast_possible_truncation, reason = "fewer blocks than cells")]
+    let b = ((c / w) / BLOCK * w.div_ceil(BLOCK) + (c % w) / BLOCK) as u32;
+    b
+}
+
 /// The cell grid over the graph's bounds.
 #[derive(Debug, Clone)]
 pub(super) struct CellGrid {
@@ -60,6 +72,11 @@ impl CellGrid {
 
     pub(super) fn len(&self) -> usize {
         self.dims[0] * self.dims[1]
+    }
+
+    /// The block of cell `c` (see [`Table::block_held`]).
+    pub(super) fn block_of(&self, c: u32) -> u32 {
+        block_index(c, self.dims[0])
     }
 
     fn cell_of(&self, x: f32, y: f32) -> (usize, usize) {
@@ -168,6 +185,8 @@ impl Sweep {
                 }
             }
         }
+        // By block, so a macro's entries come grouped (see `Table::block_held`).
+        spans.sort_unstable_by_key(|sp| (grid.block_of(sp.cell), sp.cell));
         Self { spans, length_m: s, pivot_s: pv, hold }
     }
 
@@ -207,6 +226,28 @@ pub(super) struct Hold {
     pub(super) robot: u32,
 }
 
+/// The holds on one cell: finite ones sorted by start, with the longest
+/// finite duration (so those overlapping a time window are found by binary
+/// search), and those held for ever (robots parked).
+#[derive(Debug, Clone, Default)]
+struct CellHolds {
+    finite: Vec<Hold>,
+    longest: f64,
+    /// Latest end of the finite holds.
+    end: f64,
+    forever: Vec<Hold>,
+}
+
+impl CellHolds {
+    fn iter(&self) -> impl Iterator<Item = &Hold> + '_ {
+        self.finite.iter().chain(&self.forever)
+    }
+
+    fn len(&self) -> usize {
+        self.finite.len() + self.forever.len()
+    }
+}
+
 /// Who holds which cell when.
 ///
 /// Most cells are never held, so a cell keeps only an index into the list
@@ -215,23 +256,43 @@ pub(super) struct Hold {
 #[derive(Debug, Clone)]
 pub(super) struct Table {
     slot: Vec<u32>,
-    lists: Vec<Vec<Hold>>,
+    lists: Vec<CellHolds>,
+    /// Holds per block of cells.
+    block_holds: Vec<u32>,
+    /// The grid's width in cells.
+    width: usize,
 }
 
 impl Table {
-    pub(super) fn new(n: usize) -> Self {
-        Self { slot: vec![0; n], lists: vec![Vec::new()] }
+    pub(super) fn new(grid: &CellGrid) -> Self {
+        let blocks = grid.dims[0].div_ceil(BLOCK) * grid.dims[1].div_ceil(BLOCK);
+        Self { slot: vec![0; grid.len()], lists: vec![CellHolds::default()], block_holds: vec![0; blocks], width: grid.dims[0] }
+    }
+
+    /// Whether anybody (`me` included) holds a cell of block `b`.
+    pub(super) fn block_held(&self, b: u32) -> bool {
+        self.block_holds[b as usize] > 0
     }
 
     pub(super) fn reserve(&mut self, cell: u32, t0: f64, t1: f64, robot: u32) {
+        self.block_holds[block_index(cell, self.width) as usize] += 1;
         let slot = &mut self.slot[cell as usize];
         if *slot == 0 {
             #[expect(clippy::cast_possible_truncation, reason = "at most one list per cell, and grids are capped at 8192 x 8192")]
             let k = self.lists.len() as u32;
             *slot = k;
-            self.lists.push(Vec::new());
+            self.lists.push(CellHolds::default());
         }
-        self.lists[*slot as usize].push(Hold { t0, t1, robot });
+        let list = &mut self.lists[*slot as usize];
+        let h = Hold { t0, t1, robot };
+        if t1.is_finite() {
+            let at = list.finite.partition_point(|x| x.t0 <= t0);
+            list.finite.insert(at, h);
+            list.longest = list.longest.max(t1 - t0);
+            list.end = list.end.max(t1);
+        } else {
+            list.forever.push(h);
+        }
     }
 
     /// Whether nobody holds anything (a robot planned alone).
@@ -244,12 +305,35 @@ impl Table {
         self.lists[self.slot[cell as usize] as usize].iter().filter(move |h| h.robot != me)
     }
 
+    /// The latest end of the holds on `cell` by robots other than `me` that
+    /// overlap the open window `(lo, hi)`, if any (infinite for a robot
+    /// parked there).
+    pub(super) fn latest_overlap(&self, cell: u32, me: u32, lo: f64, hi: f64) -> Option<f64> {
+        let list = &self.lists[self.slot[cell as usize] as usize];
+        if list.forever.iter().any(|h| h.robot != me && h.t0 < hi) {
+            return Some(f64::INFINITY);
+        }
+        // Most windows miss every hold: after the last, or before the first.
+        if list.finite.first().is_none_or(|h| h.t0 >= hi) || lo >= list.end {
+            return None;
+        }
+        // Holds starting before `lo - longest` end before `lo`.
+        let from = list.finite.partition_point(|h| h.t0 <= lo - list.longest);
+        list.finite[from..].iter().take_while(|h| h.t0 < hi).filter(|h| h.t1 > lo && h.robot != me).map(|h| h.t1).reduce(f64::max)
+    }
+
     /// Drops every hold of `robot` on `cells`.
     pub(super) fn release(&mut self, cells: impl IntoIterator<Item = u32>, robot: u32) {
         for c in cells {
             let k = self.slot[c as usize] as usize;
             if k != 0 {
-                self.lists[k].retain(|h| h.robot != robot);
+                let list = &mut self.lists[k];
+                let before = list.len();
+                list.finite.retain(|h| h.robot != robot);
+                list.forever.retain(|h| h.robot != robot);
+                #[expect(clippy::cast_possible_truncation, reason = "holds per cell fit u32")]
+                let gone = (before - list.len()) as u32;
+                self.block_holds[block_index(c, self.width) as usize] -= gone;
             }
         }
     }

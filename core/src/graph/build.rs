@@ -490,24 +490,11 @@ impl<'a> Builder<'a> {
             .filter(|&(d, _)| d <= BRIDGE_RADIUS_M)
             .collect();
         others.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let r = self.vehicle.min_turning_radius_m;
         for &(_, other) in others.iter().take(BRIDGE_CANDIDATES) {
             let (from, to) = if exit { (node, other) } else { (other, node) };
-            let (a, b) = (self.g.nodes[from as usize].pose, self.g.nodes[to as usize].pose);
             for da in BRIDGE_RUNS_M {
                 for db in BRIDGE_RUNS_M {
-                    let a2 = Pose::new(a.x + da * a.heading.cos(), a.y + da * a.heading.sin(), a.heading);
-                    let b2 = Pose::new(b.x - db * b.heading.cos(), b.y - db * b.heading.sin(), b.heading);
-                    let Some((turn, _)) = dubins::shortest(a2, b2, r) else { continue };
-                    let mut pieces = Vec::with_capacity(turn.len() + 2);
-                    if da > 0.0 {
-                        pieces.push(Piece::Line { from: [a.x, a.y], to: [a2.x, a2.y] });
-                    }
-                    pieces.extend(turn);
-                    if db > 0.0 {
-                        pieces.push(Piece::Line { from: [b2.x, b2.y], to: [b.x, b.y] });
-                    }
-                    if self.pieces_clear(&pieces, self.vehicle.half_width_m()) {
+                    if let Some(pieces) = self.clear_turn(from, da, to, db) {
                         let row = self.g.nodes[node as usize].row_id;
                         self.edge(from, to, pieces, EdgeClass::Turn, row, None);
                         return true;
@@ -523,15 +510,16 @@ impl<'a> Builder<'a> {
         (a.x - b.x).hypot(a.y - b.y)
     }
 
-    /// Adds the Dubins turn from node `from` (on `x`'s lane, driving `da`
-    /// straight first) to node `to` (on `y`'s lane, after `db` straight) if
-    /// it clears the rows and stays on free cells.
-    fn dubins_turn(&mut self, x: &LaneEnd, from: u32, da: f32, y: &LaneEnd, to: u32, db: f32) -> bool {
+    /// The pieces of a turn from node `from` (driving `da` straight first)
+    /// to node `to` (after `db` straight): a Dubins path of the minimum
+    /// turning radius between the two runs, if it clears the rows and stays
+    /// on free cells.
+    fn clear_turn(&self, from: u32, da: f32, to: u32, db: f32) -> Option<Vec<Piece>> {
         let r = self.vehicle.min_turning_radius_m;
         let (a, b) = (self.g.nodes[from as usize].pose, self.g.nodes[to as usize].pose);
         let a2 = Pose::new(a.x + da * a.heading.cos(), a.y + da * a.heading.sin(), a.heading);
         let b2 = Pose::new(b.x - db * b.heading.cos(), b.y - db * b.heading.sin(), b.heading);
-        let Some((turn, _)) = dubins::shortest(a2, b2, r) else { return false };
+        let (turn, _) = dubins::shortest(a2, b2, r)?;
         let mut pieces = Vec::with_capacity(turn.len() + 2);
         if da > 0.0 {
             pieces.push(Piece::Line { from: [a.x, a.y], to: [a2.x, a2.y] });
@@ -540,9 +528,14 @@ impl<'a> Builder<'a> {
         if db > 0.0 {
             pieces.push(Piece::Line { from: [b2.x, b2.y], to: [b.x, b.y] });
         }
-        if !self.pieces_clear(&pieces, self.vehicle.half_width_m()) {
-            return false;
-        }
+        self.pieces_clear(&pieces, self.vehicle.half_width_m()).then_some(pieces)
+    }
+
+    /// Adds the Dubins turn from node `from` (on `x`'s lane, driving `da`
+    /// straight first) to node `to` (on `y`'s lane, after `db` straight) if
+    /// it clears the rows and stays on free cells.
+    fn dubins_turn(&mut self, x: &LaneEnd, from: u32, da: f32, y: &LaneEnd, to: u32, db: f32) -> bool {
+        let Some(pieces) = self.clear_turn(from, da, to, db) else { return false };
         let (lo, hi) = (x.corridor.min(y.corridor), x.corridor.max(y.corridor));
         let row = (lo < hi).then(|| self.rows.corridors[lo].left_row).flatten();
         self.edge(from, to, pieces, EdgeClass::Turn, row, None);

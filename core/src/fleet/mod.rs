@@ -32,7 +32,8 @@
 //!    departure is found by moving the departure past every hold that
 //!    overlaps the time the macro spends in a cell, until none does (each
 //!    cell's holds are sorted, so the overlapping ones are found by binary
-//!    search; blocks of 8 x 8 cells that nobody holds are skipped whole);
+//!    search; blocks of 8 x 8 cells that nobody holds at those times are
+//!    skipped whole);
 //!    a robot thus never enters an aisle it cannot leave, and a head-on
 //!    meeting in a one-way aisle cannot happen.
 //! 3. Per robot and goal, A* over (wait place, safe interval) states, the
@@ -40,16 +41,23 @@
 //!    ignoring other robots (a backward Dijkstra at the robot's speed). The
 //!    final goal must be free for ever after arrival (the robot parks);
 //!    intermediate goals for the dwell time.
-//! 4. Priorities: Kahn's order on "must go before" from the independent
-//!    routes (a robot standing on another's way goes first, one parking on
-//!    another's way goes after it), ties by longer routes first. Robots not
-//!    yet planned hold their start cells (briefly in the first half of the
-//!    orders tried, for ever in the second). When robots find no plan, the
-//!    next order moves each just before the first robot planned ahead of it
-//!    that parks on its way, with the robots whose starts lie on its way
-//!    just before it (or, without such robots, to the front). Robots ahead
-//!    of the first change keep their plans, so a new order costs only the
-//!    searches behind it. Up to [`FleetParams::max_attempts`] orders.
+//! 4. Priorities: Kahn's order on "must go before" from the routes every
+//!    robot would drive alone (see `Priorities`). A robot parking on the
+//!    stretch into another's goal, which that one cannot drive round, comes
+//!    after it (in one aisle, the deepest goal is reached first); one
+//!    parking on the rest of another's start aisle comes after it where
+//!    the rules allow. Ties by longer routes first. Robots not yet planned
+//!    hold their starts until they could have left; a robot planned
+//!    earlier may drive through such a start after that, and the later
+//!    robot must then leave in time.
+//! 5. Repair: a robot that finds no plan is planned again with the robots
+//!    that park on its way taken out of the table, and those are planned
+//!    again after it. Every plan in the table stays clear of the others
+//!    throughout, since taking plans out only frees space; a repair that
+//!    fails puts the plans back. Robots still without a plan then go before
+//!    the robots that blocked them (a rule learnt for the next order), and
+//!    robots ahead of the first change in the new order keep their plans.
+//!    Up to [`FleetParams::max_attempts`] orders.
 //!
 //! # Notes
 //! Prioritised planning is fast (each robot is one single-agent search) but
@@ -94,6 +102,8 @@ pub const MAX_MOVING_POSES: usize = 100_000;
 pub const MAX_GOALS: usize = 64;
 /// How soon after its earliest start a robot not yet planned is taken to leave, seconds.
 const START_SLACK_S: f64 = 1.0;
+/// Most repairs of one robot in one priority order (see `FleetPlanner::repair`).
+const MAX_REPAIRS: u32 = 3;
 /// Time margin kept on both sides of every reservation, seconds.
 const TIME_MARGIN_S: f64 = 0.1;
 
@@ -530,7 +540,7 @@ impl FleetPlanner {
     pub fn independent(&self, router: &Router, req: &FleetRequest) -> Result<Vec<RobotPlan>, FleetError> {
         let legs = self.prepare(router, req)?;
         let ctxs = self.contexts(router, req, &legs)?;
-        Ok(self.alone(router, req, &ctxs)?.0)
+        Ok(self.alone(router, req, &ctxs)?.into_iter().map(|a| a.plan).collect())
     }
 
     /// Every robot's leg contexts (joins, heuristics), or what is wrong with
@@ -550,33 +560,26 @@ impl FleetPlanner {
         if issues.is_empty() { Ok(out) } else { Err(FleetError::Robots(issues)) }
     }
 
-    /// Every robot planned alone on an empty table, with the cells of its
-    /// plan (sorted) and those where it parks.
-    #[expect(clippy::type_complexity, reason = "private, three parallel vectors")]
-    fn alone(&self, router: &Router, req: &FleetRequest, ctxs: &[Vec<Ctx>]) -> Result<(Vec<RobotPlan>, Vec<Vec<u32>>, Vec<Vec<u32>>), FleetError> {
+    /// Every robot planned alone on an empty table, with the cells its
+    /// plan touches.
+    fn alone(&self, router: &Router, req: &FleetRequest, ctxs: &[Vec<Ctx>]) -> Result<Vec<Alone>, FleetError> {
         let table = Table::new(&self.grid);
         let mut issues = Vec::new();
-        let (mut out, mut cells, mut parks) = (Vec::new(), Vec::new(), Vec::new());
+        let mut out = Vec::new();
         for (i, r) in req.robots.iter().enumerate() {
             #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
             let me = i as u32;
             match Searcher::new(self, router, &table, me, r).plan(&ctxs[i]) {
                 Ok(p) => {
-                    cells.push(p.cells(self));
-                    parks.push(p.parked_cells().to_vec());
-                    out.push(p.into_plan(r, 0.0));
+                    let (route, (exit, enter), park) = (p.cells(self), p.fixed_cells(self, router), p.parked_cells().to_vec());
+                    let mut plan = p.into_plan(r, 0.0);
+                    plan.independent_s = plan.total_time_s;
+                    out.push(Alone { plan, route, exit, enter, park });
                 }
                 Err(reason) => issues.push(RobotIssue { robot: r.id.clone(), reason }),
             }
         }
-        if issues.is_empty() {
-            for p in &mut out {
-                p.independent_s = p.total_time_s;
-            }
-            Ok((out, cells, parks))
-        } else {
-            Err(FleetError::Robots(issues))
-        }
+        if issues.is_empty() { Ok(out) } else { Err(FleetError::Robots(issues)) }
     }
 
     /// Plans the fleet.
@@ -594,7 +597,7 @@ impl FleetPlanner {
         }
         let legs = self.prepare(router, req)?;
         let ctxs = self.contexts(router, req, &legs)?;
-        let (indep, route_cells, park_cells) = self.alone(router, req, &ctxs)?;
+        let alone = self.alone(router, req, &ctxs)?;
         let n = req.robots.len();
         if req.moving.len() > MAX_ROBOTS {
             return Err(FleetError::Invalid(format!("{} moving robots; at most {MAX_ROBOTS}", req.moving.len())));
@@ -605,36 +608,36 @@ impl FleetPlanner {
         for (k, m) in req.moving.iter().enumerate() {
             self.reserve_moving(&mut base, m, moving_id(k))?;
         }
+        // Robots not yet planned hold their starts until they could have
+        // left; a robot planned first may drive through a later one's start
+        // after that, and the later one must then leave in time (its
+        // start's safe interval ends there).
         let start_cells: Vec<Vec<u32>> = req.robots.iter().map(|r| self.grid.disc_cells([r.start.x, r.start.y])).collect();
-        let mut order = initial_order(&indep, &route_cells, &start_cells, &park_cells);
+        for (i, cells) in start_cells.iter().enumerate() {
+            #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
+            let me = i as u32;
+            let until = self.vacated_by(router, &req.robots[i]);
+            for &c in cells {
+                base.reserve(c, 0.0, until, me);
+            }
+        }
+        let mut prio = Priorities::new(&alone);
+        let mut order = prio.order();
         let mut tried: HashSet<Vec<usize>> = HashSet::new();
-        // The previous order, its plans and its start rule: robots in the
-        // common prefix of two orders get the same plans, so they are kept.
-        let mut prev: Option<(Vec<usize>, Vec<Option<Found>>, bool)> = None;
+        // The previous order and its plans: robots in the common prefix of
+        // two orders get the same plans, so they are kept.
+        let mut prev: Option<(Vec<usize>, Vec<Option<Found>>)> = None;
         let mut attempts = 0;
         loop {
             attempts += 1;
             tried.insert(order.clone());
             let mut table = base.clone();
-            // Early orders let robots planned first drive through the start
-            // of one not yet planned once it could have left (it must then
-            // leave in time: its start's safe interval ends there); later
-            // orders keep every start held until its robot is planned.
-            let soft = attempts <= self.params.max_attempts.div_ceil(2);
-            for (i, cells) in start_cells.iter().enumerate() {
-                #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
-                let me = i as u32;
-                let until = if soft { self.vacated_by(router, &req.robots[i]) } else { f64::INFINITY };
-                for &c in cells {
-                    table.reserve(c, 0.0, until, me);
-                }
-            }
             let (mut kept, keep) = match prev.take() {
-                Some((o, f, s)) if s == soft => {
+                Some((o, f)) => {
                     let keep = o.iter().zip(&order).take_while(|&(a, b)| a == b && f[*a].is_some()).count();
                     (f, keep)
                 }
-                _ => (Vec::new(), 0),
+                None => (Vec::new(), 0),
             };
             let mut found: Vec<Option<Found>> = vec![None; n];
             let mut failed = Vec::new();
@@ -655,16 +658,103 @@ impl FleetPlanner {
                     Err(reason) => failed.push((i, reason)),
                 }
             }
+            let mut planned: Vec<usize> = order.iter().copied().filter(|&i| found[i].is_some()).collect();
+            failed = self.repair(router, req, &ctxs, &alone, &start_cells, &mut table, &mut found, &mut planned, failed);
             if failed.is_empty() {
-                let plans: Vec<RobotPlan> = found.into_iter().zip(&req.robots).zip(&indep).filter_map(|((f, r), ind)| Some(f?.into_plan(r, ind.total_time_s))).collect();
-                return Ok(summarise(plans, req, attempts, order.iter().map(|&i| req.robots[i].id.clone()).collect()));
+                let plans: Vec<RobotPlan> = found.into_iter().zip(&req.robots).zip(&alone).filter_map(|((f, r), a)| Some(f?.into_plan(r, a.plan.total_time_s))).collect();
+                return Ok(summarise(plans, req, attempts, planned.iter().map(|&i| req.robots[i].id.clone()).collect()));
             }
             if attempts >= self.params.max_attempts {
                 return Err(FleetError::NoPlan { robots: failed.into_iter().map(|(i, reason)| RobotIssue { robot: req.robots[i].id.clone(), reason }).collect(), attempts });
             }
-            let next = reorder(&order, &failed, &found, &route_cells, &start_cells, &tried);
-            prev = Some((std::mem::replace(&mut order, next), found, soft));
+            for &(j, _) in &failed {
+                prio.learn(j, &order, &found);
+            }
+            let mut next = prio.order();
+            if tried.contains(&next) {
+                // Nothing new was learnt: the failed robots go first.
+                let first: Vec<usize> = failed.iter().map(|f| f.0).collect();
+                next = first.iter().copied().chain(order.iter().copied().filter(|i| !first.contains(i))).collect();
+            }
+            prev = Some((std::mem::replace(&mut order, next), found));
         }
+    }
+
+    /// Repairs after a pass: each robot that found no plan is planned with
+    /// the robots that park on its way alone taken out of the table, and
+    /// those are planned again after it (in their order). Every plan in the
+    /// table stays clear of every other throughout: taking a plan out only
+    /// frees space, and each search respects everything in the table. A
+    /// repair that fails puts the plans back as they were. Each robot is
+    /// repaired at most [`MAX_REPAIRS`] times. Returns the robots still
+    /// without a plan.
+    #[expect(clippy::too_many_arguments, reason = "private; the planner's state for one order")]
+    fn repair(
+        &self,
+        router: &Router,
+        req: &FleetRequest,
+        ctxs: &[Vec<Ctx>],
+        alone: &[Alone],
+        start_cells: &[Vec<u32>],
+        table: &mut Table,
+        found: &mut [Option<Found>],
+        planned: &mut Vec<usize>,
+        failed: Vec<(usize, String)>,
+    ) -> Vec<(usize, String)> {
+        let n = req.robots.len();
+        let mut tries = vec![0u32; n];
+        let mut queue: std::collections::VecDeque<(usize, String)> = failed.into();
+        let mut left = Vec::new();
+        let id = |i: usize| -> u32 {
+            #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
+            let me = i as u32;
+            me
+        };
+        while let Some((j, reason)) = queue.pop_front() {
+            tries[j] += 1;
+            let blockers: Vec<usize> = planned.iter().copied().filter(|&i| found[i].as_ref().is_some_and(|f| touches(f.parked_cells(), &alone[j].route))).collect();
+            if blockers.is_empty() || tries[j] > MAX_REPAIRS {
+                left.push((j, reason));
+                continue;
+            }
+            let taken: Vec<(usize, Found)> = blockers.iter().filter_map(|&i| Some((i, found[i].take()?))).collect();
+            for (i, f) in &taken {
+                table.release(f.cells(self), id(*i));
+                let until = self.vacated_by(router, &req.robots[*i]);
+                for &c in &start_cells[*i] {
+                    table.reserve(c, 0.0, until, id(*i));
+                }
+            }
+            match Searcher::new(self, router, table, id(j), &req.robots[j]).plan(&ctxs[j]) {
+                Ok(f) => {
+                    table.release(start_cells[j].iter().copied(), id(j));
+                    f.reserve(table, id(j), self);
+                    found[j] = Some(f);
+                    planned.retain(|i| !blockers.contains(i));
+                    planned.push(j);
+                    for (i, _) in taken {
+                        match Searcher::new(self, router, table, id(i), &req.robots[i]).plan(&ctxs[i]) {
+                            Ok(f) => {
+                                table.release(start_cells[i].iter().copied(), id(i));
+                                f.reserve(table, id(i), self);
+                                found[i] = Some(f);
+                                planned.push(i);
+                            }
+                            Err(reason) => queue.push_back((i, reason)),
+                        }
+                    }
+                }
+                Err(reason) => {
+                    for (i, f) in taken {
+                        table.release(start_cells[i].iter().copied(), id(i));
+                        f.reserve(table, id(i), self);
+                        found[i] = Some(f);
+                    }
+                    queue.push_back((j, reason));
+                }
+            }
+        }
+        left
     }
 
     /// When a robot that leaves its start within [`START_SLACK_S`] of its
@@ -730,69 +820,114 @@ fn touches(cells: &[u32], way: &[u32]) -> bool {
     cells.iter().any(|c| way.binary_search(c).is_ok())
 }
 
-/// Kahn's order on "must go before": a robot whose start lies on another's
-/// independent way (`route` cells) goes before it, a robot that parks on
-/// another's way after it; ties and cycles by longer independent time
-/// first.
-fn initial_order(indep: &[RobotPlan], route: &[Vec<u32>], start: &[Vec<u32>], park: &[Vec<u32>]) -> Vec<usize> {
-    let n = indep.len();
-    let mut before: Vec<Vec<usize>> = vec![Vec::new(); n];
-    let mut indeg = vec![0usize; n];
-    for i in 0..n {
-        for j in (0..n).filter(|&j| j != i) {
-            // i stands on j's way: i leaves first.
-            if touches(&start[i], &route[j]) {
-                before[i].push(j);
-                indeg[j] += 1;
+/// A robot planned alone: its plan, and the cells of its way (sorted):
+/// all of them, those it cannot drive round (see [`Found::must_cells`]),
+/// and where it parks.
+struct Alone {
+    plan: RobotPlan,
+    route: Vec<u32>,
+    exit: Vec<u32>,
+    enter: Vec<u32>,
+    park: Vec<u32>,
+}
+
+/// "Must go before" between robots, from which priority orders are made.
+///
+/// - Hard: a robot parking on the stretch into another's goal (from its
+///   last wait place on, which it cannot drive round) comes after it, or
+///   that one could never pass.
+/// - Soft: a robot parking on the rest of another's start aisle comes
+///   after it when the hard rules allow (the other usually leaves first
+///   anyway, as it starts there).
+/// - Learnt: when a robot finds no plan, it goes before each robot planned
+///   ahead of it that parks on its way alone; robots with no such blocker
+///   gain rank instead.
+///
+/// Robots standing on others' ways add no rule: a robot planned later must
+/// leave its start before an earlier one drives through it.
+struct Priorities {
+    /// `after[j]`: robots that must come after `j` (hard and learnt).
+    after: Vec<Vec<usize>>,
+    /// `soft_after[j]`: robots that should come after `j`.
+    soft_after: Vec<Vec<usize>>,
+    /// Times a robot failed with no blocker to blame.
+    bumps: Vec<u32>,
+    /// Independent times, as order keys.
+    time: Vec<i64>,
+    route: Vec<Vec<u32>>,
+}
+
+impl Priorities {
+    fn new(alone: &[Alone]) -> Self {
+        let n = alone.len();
+        let (mut after, mut soft_after) = (vec![Vec::new(); n], vec![Vec::new(); n]);
+        for (i, a) in alone.iter().enumerate() {
+            for (j, b) in alone.iter().enumerate().filter(|&(j, _)| j != i) {
+                if touches(&a.park, &b.enter) {
+                    after[j].push(i);
+                } else if touches(&a.park, &b.exit) {
+                    soft_after[j].push(i);
+                }
             }
-            // i parks on j's way: j passes first.
-            if touches(&park[i], &route[j]) {
-                before[j].push(i);
+        }
+        Self {
+            after,
+            soft_after,
+            bumps: vec![0; n],
+            time: alone.iter().map(|a| ordered(a.plan.total_time_s)).collect(),
+            route: alone.iter().map(|a| a.route.clone()).collect(),
+        }
+    }
+
+    /// Robot `j` found no plan in `order`: it goes before the robots
+    /// planned ahead of it that park on its way.
+    fn learn(&mut self, j: usize, order: &[usize], found: &[Option<Found>]) {
+        let mut blamed = false;
+        for &i in order.iter().take_while(|&&i| i != j) {
+            if found[i].as_ref().is_some_and(|f| touches(f.parked_cells(), &self.route[j])) && !self.after[j].contains(&i) {
+                self.after[j].push(i);
+                blamed = true;
+            }
+        }
+        if !blamed {
+            self.bumps[j] += 1;
+        }
+    }
+
+    /// Kahn's order on the hard and learnt rules. Among robots free to go,
+    /// the fewest soft rules broken first, then the most often bumped, then
+    /// the longer independent time; a cycle is broken at the robot with the
+    /// fewest rules left against it.
+    fn order(&self) -> Vec<usize> {
+        let n = self.after.len();
+        let mut indeg = vec![0usize; n];
+        let mut soft = vec![0usize; n];
+        for v in &self.after {
+            for &i in v {
                 indeg[i] += 1;
             }
         }
-    }
-    let key = |i: usize| std::cmp::Reverse(ordered(indep[i].total_time_s));
-    let mut order = Vec::with_capacity(n);
-    let mut done = vec![false; n];
-    while order.len() < n {
-        let pick = (0..n).filter(|&i| !done[i] && indeg[i] == 0).min_by_key(|&i| key(i)).or_else(|| (0..n).filter(|&i| !done[i]).min_by_key(|&i| key(i)));
-        let Some(i) = pick else { break };
-        done[i] = true;
-        order.push(i);
-        for &j in &before[i] {
-            indeg[j] = indeg[j].saturating_sub(1);
+        for v in &self.soft_after {
+            for &i in v {
+                soft[i] += 1;
+            }
         }
-    }
-    order
-}
-
-/// The next priority order after the robots `failed` found no plan in
-/// `order`. A failed robot goes just before the first robot planned ahead
-/// of it that parks on its way alone (`route` cells), and the robots
-/// behind it whose start lies on that way go just before it; with neither,
-/// it goes to the front. An order already tried falls back to "to the
-/// front".
-fn reorder(order: &[usize], failed: &[(usize, String)], found: &[Option<Found>], route: &[Vec<u32>], start: &[Vec<u32>], tried: &HashSet<Vec<usize>>) -> Vec<usize> {
-    let mut next = order.to_vec();
-    for &(i, _) in failed {
-        let on_way = |cells: &[u32]| touches(cells, &route[i]);
-        let Some(pi) = next.iter().position(|&x| x == i) else { continue };
-        let anchor = next[..pi].iter().copied().find(|&j| found[j].as_ref().is_some_and(|f| on_way(f.parked_cells())));
-        let starters: Vec<usize> = next[pi + 1..].iter().copied().filter(|&j| on_way(&start[j])).collect();
-        let mut cand: Vec<usize> = next.iter().copied().filter(|&x| x != i && !starters.contains(&x)).collect();
-        let at = match anchor {
-            Some(j) => cand.iter().position(|&x| x == j).unwrap_or(0),
-            None if !starters.is_empty() => next[..pi].iter().filter(|x| !starters.contains(x)).count(),
-            None => 0,
-        };
-        cand.splice(at..at, starters.iter().copied().chain(std::iter::once(i)));
-        if tried.contains(&cand) {
-            cand = std::iter::once(i).chain(next.iter().copied().filter(|&x| x != i)).collect();
+        let key = |i: usize, indeg: &[usize], soft: &[usize]| (indeg[i], soft[i], std::cmp::Reverse(self.bumps[i]), std::cmp::Reverse(self.time[i]), i);
+        let mut done = vec![false; n];
+        let mut order = Vec::with_capacity(n);
+        while order.len() < n {
+            let Some(i) = (0..n).filter(|&i| !done[i]).min_by_key(|&i| key(i, &indeg, &soft)) else { break };
+            done[i] = true;
+            order.push(i);
+            for &k in &self.after[i] {
+                indeg[k] = indeg[k].saturating_sub(1);
+            }
+            for &k in &self.soft_after[i] {
+                soft[k] = soft[k].saturating_sub(1);
+            }
         }
-        next = cand;
+        order
     }
-    next
 }
 
 /// A total order key for finite times.

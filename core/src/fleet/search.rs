@@ -78,19 +78,16 @@ pub(super) struct Found {
 }
 
 /// A macro step: motions driven without stopping from one place to the
-/// next, with the cells they sweep as offsets from the departure.
+/// next. Its cells are those of its motions' sweeps, each motion starting
+/// at its offset from the departure.
 #[derive(Debug)]
 struct Macro {
     motions: Vec<Motion>,
+    /// Per motion: its start from the departure (seconds) and its speed.
+    steps: Vec<(f64, f32)>,
     dest: u32,
     /// It ends at the leg's goal.
     terminal: bool,
-    /// `(cell, enter, leave)` from the departure, grouped by block of cells
-    /// (cells shared by neighbouring edges appear once per edge: merging
-    /// them costs more than checking them twice).
-    entries: Vec<(u32, f64, f64)>,
-    /// `(block, end)`: `entries[previous end..end]` lie in `block`.
-    groups: Vec<(u32, u32)>,
     /// Driving time, seconds.
     duration: f64,
 }
@@ -382,7 +379,7 @@ impl<'a> Searcher<'a> {
         if self.table.is_empty() {
             return (t <= latest && t.is_finite()).then_some(t);
         }
-        let tau = mac.duration;
+        let total = mac.duration;
         let park_cells = park.map_or(&[][..], |_| self.place_cells(ctx, mac.dest));
         let stay = park.unwrap_or(0.0);
         let (table, me) = (self.table, self.me);
@@ -404,20 +401,25 @@ impl<'a> Searcher<'a> {
         };
         loop {
             let mut moved = false;
-            let mut from = 0;
-            for &(block, end) in &mac.groups {
-                if table.block_held(block) {
-                    for &e in &mac.entries[from..end as usize] {
-                        moved |= push(&mut d, e);
-                        if !(d <= latest && d.is_finite()) {
-                            return None;
+            for (&m, &(tau, v)) in mac.motions.iter().zip(&mac.steps) {
+                let (sw, _, _) = self.motion(ctx, m);
+                let mut from = 0;
+                for g in &sw.groups {
+                    let (a, b) = sw.window(g, v);
+                    if table.block_held(g.block) && table.block_busy(g.block, d + tau + a - TIME_MARGIN_S, d + tau + b + TIME_MARGIN_S) {
+                        for sp in &sw.spans[from..g.end as usize] {
+                            let (a, b) = sw.times(sp, v);
+                            moved |= push(&mut d, (sp.cell, tau + a, tau + b));
+                            if !(d <= latest && d.is_finite()) {
+                                return None;
+                            }
                         }
                     }
+                    from = g.end as usize;
                 }
-                from = end as usize;
             }
             for &c in park_cells {
-                moved |= push(&mut d, (c, tau, tau + stay));
+                moved |= push(&mut d, (c, total, total + stay));
                 if !(d <= latest && d.is_finite()) {
                     return None;
                 }
@@ -480,26 +482,14 @@ impl<'a> Searcher<'a> {
     }
 
     fn make_macro(&self, ctx: &Ctx, motions: &[Motion], dest: u32, terminal: bool) -> Macro {
-        let mut entries: Vec<(u32, f64, f64)> = Vec::new();
+        let mut steps = Vec::with_capacity(motions.len());
         let mut tau = 0.0;
         for &m in motions {
             let (sw, v, _) = self.motion(ctx, m);
-            entries.extend(sw.offsets(v).map(|(c, a, b)| (c, tau + a, tau + b)));
+            steps.push((tau, v));
             tau += sw.duration(v);
         }
-        // Each motion's cells come sorted by block: runs of one block.
-        let grid = &self.fp.grid;
-        let mut groups: Vec<(u32, u32)> = Vec::new();
-        for (i, e) in entries.iter().enumerate() {
-            let b = grid.block_of(e.0);
-            #[expect(clippy::cast_possible_truncation, reason = "a macro's entries fit u32")]
-            let end = i as u32 + 1;
-            match groups.last_mut() {
-                Some(g) if g.0 == b => g.1 = end,
-                _ => groups.push((b, end)),
-            }
-        }
-        Macro { motions: motions.to_vec(), dest, terminal, entries, groups, duration: tau }
+        Macro { motions: motions.to_vec(), steps, dest, terminal, duration: tau }
     }
 
     /// SIPP from the leg's start (standing there since `since`, free to
@@ -643,6 +633,41 @@ impl Found {
         v.sort_unstable();
         v.dedup();
         v
+    }
+
+    /// The cells of the two stretches a robot cannot drive round, each
+    /// sorted: from its start to the first place it may wait (out of its
+    /// start's aisle), and from the last such place to its final goal (into
+    /// the goal's aisle).
+    pub(super) fn fixed_cells(&self, planner: &FleetPlanner, router: &Router) -> (Vec<u32>, Vec<u32>) {
+        let g = router.graph();
+        let sweep_cells = |ev: &Event, v: &mut Vec<u32>| match ev {
+            Event::Move { sweep: SweepRef::Edge(e), .. } => v.extend(planner.edge_sweeps[*e as usize].spans.iter().map(|s| s.cell)),
+            Event::Move { sweep: SweepRef::Owned(sw), .. } => v.extend(sw.spans.iter().map(|s| s.cell)),
+            Event::Stand { .. } => {}
+        };
+        let edge_of = |ev: &Event| match ev {
+            Event::Move { sweep: SweepRef::Edge(e), .. } => Some(&g.edges[*e as usize]),
+            _ => None,
+        };
+        let (mut exit, mut enter) = (Vec::new(), Vec::new());
+        for ev in &self.events {
+            sweep_cells(ev, &mut exit);
+            if edge_of(ev).is_some_and(|e| FleetPlanner::wait_node(router, e.to)) {
+                break;
+            }
+        }
+        for ev in self.events.iter().rev() {
+            sweep_cells(ev, &mut enter);
+            if edge_of(ev).is_some_and(|e| FleetPlanner::wait_node(router, e.from)) {
+                break;
+            }
+        }
+        for v in [&mut exit, &mut enter] {
+            v.sort_unstable();
+            v.dedup();
+        }
+        (exit, enter)
     }
 
     /// The cells where the robot parks for good (none if it does not).

@@ -133,10 +133,27 @@ pub(super) struct Span {
     pub(super) p_out: f32,
 }
 
+/// A run of a sweep's spans in one block of cells, with bounds on when
+/// the run's cells are entered and left (distance and pivot time, each
+/// bounded on its own, so times from them bound the run's times).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Group {
+    pub(super) block: u32,
+    /// `spans[previous end..end]` lie in `block`.
+    pub(super) end: u32,
+    s_lo: f32,
+    p_lo: f32,
+    s_hi: f32,
+    p_hi: f32,
+}
+
 /// The cells a motion sweeps, and how long it takes.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub(super) struct Sweep {
+    /// Sorted by block of cells.
     pub(super) spans: Vec<Span>,
+    /// The runs of `spans` in one block.
+    pub(super) groups: Vec<Group>,
     /// Length driven, metres.
     pub(super) length_m: f32,
     /// Time spent pivoting, seconds.
@@ -185,9 +202,44 @@ impl Sweep {
                 }
             }
         }
-        // By block, so a macro's entries come grouped (see `Table::block_held`).
+        // By block, so blocks nobody holds are skipped whole (see `Table::block_held`).
         spans.sort_unstable_by_key(|sp| (grid.block_of(sp.cell), sp.cell));
-        Self { spans, length_m: s, pivot_s: pv, hold }
+        let mut groups: Vec<Group> = Vec::new();
+        for (i, sp) in spans.iter().enumerate() {
+            let block = grid.block_of(sp.cell);
+            #[expect(clippy::cast_possible_truncation, reason = "a sweep's spans fit u32")]
+            let end = i as u32 + 1;
+            match groups.last_mut() {
+                Some(g) if g.block == block => {
+                    g.end = end;
+                    g.s_lo = g.s_lo.min(sp.s_in);
+                    g.p_lo = g.p_lo.min(sp.p_in);
+                    g.s_hi = g.s_hi.max(sp.s_out);
+                    g.p_hi = g.p_hi.max(sp.p_out);
+                }
+                _ => groups.push(Group { block, end, s_lo: sp.s_in, p_lo: sp.p_in, s_hi: sp.s_out, p_hi: sp.p_out }),
+            }
+        }
+        Self { spans, groups, length_m: s, pivot_s: pv, hold }
+    }
+
+    /// Bounds on when the cells of `g` are entered and left, from the start
+    /// of the motion at speed `v`.
+    pub(super) fn window(&self, g: &Group, v: f32) -> (f64, f64) {
+        if self.hold {
+            (0.0, self.duration(v))
+        } else {
+            (f64::from(g.s_lo / v + g.p_lo), f64::from(g.s_hi / v + g.p_hi))
+        }
+    }
+
+    /// When `sp` is entered and left, from the start of the motion at speed `v`.
+    pub(super) fn times(&self, sp: &Span, v: f32) -> (f64, f64) {
+        if self.hold {
+            (0.0, self.duration(v))
+        } else {
+            (f64::from(sp.s_in / v + sp.p_in), f64::from(sp.s_out / v + sp.p_out))
+        }
     }
 
     /// Duration at driving speed `v`, seconds.
@@ -197,13 +249,9 @@ impl Sweep {
 
     /// Offsets `(cell, enter, leave)` from the start of the motion at speed `v`.
     pub(super) fn offsets(&self, v: f32) -> impl Iterator<Item = (u32, f64, f64)> + '_ {
-        let total = self.duration(v);
         self.spans.iter().map(move |sp| {
-            if self.hold {
-                (sp.cell, 0.0, total)
-            } else {
-                (sp.cell, f64::from(sp.s_in / v + sp.p_in), f64::from(sp.s_out / v + sp.p_out))
-            }
+            let (a, b) = self.times(sp, v);
+            (sp.cell, a, b)
         })
     }
 }
@@ -239,10 +287,6 @@ struct CellHolds {
 }
 
 impl CellHolds {
-    fn iter(&self) -> impl Iterator<Item = &Hold> + '_ {
-        self.finite.iter().chain(&self.forever)
-    }
-
     fn len(&self) -> usize {
         self.finite.len() + self.forever.len()
     }
@@ -259,6 +303,11 @@ pub(super) struct Table {
     lists: Vec<CellHolds>,
     /// Holds per block of cells.
     block_holds: Vec<u32>,
+    /// Per block, the times some cell of it is held: disjoint, sorted, and
+    /// never shrunk by [`Table::release`] (it only serves to skip blocks,
+    /// so covering too much is safe). Index into `busy_lists` (0: none).
+    block_busy: Vec<u32>,
+    busy_lists: Vec<Vec<(f64, f64)>>,
     /// The grid's width in cells.
     width: usize,
 }
@@ -266,7 +315,36 @@ pub(super) struct Table {
 impl Table {
     pub(super) fn new(grid: &CellGrid) -> Self {
         let blocks = grid.dims[0].div_ceil(BLOCK) * grid.dims[1].div_ceil(BLOCK);
-        Self { slot: vec![0; grid.len()], lists: vec![CellHolds::default()], block_holds: vec![0; blocks], width: grid.dims[0] }
+        Self { slot: vec![0; grid.len()], lists: vec![CellHolds::default()], block_holds: vec![0; blocks], block_busy: vec![0; blocks], busy_lists: vec![Vec::new()], width: grid.dims[0] }
+    }
+
+    /// Whether some cell of block `b` may be held at a time in `(lo, hi)`.
+    pub(super) fn block_busy(&self, b: u32, lo: f64, hi: f64) -> bool {
+        let list = &self.busy_lists[self.block_busy[b as usize] as usize];
+        let k = list.partition_point(|iv| iv.1 <= lo);
+        list.get(k).is_some_and(|iv| iv.0 < hi)
+    }
+
+    /// Adds `[t0, t1]` to block `b`'s busy times.
+    fn mark_busy(&mut self, b: u32, t0: f64, t1: f64) {
+        let slot = &mut self.block_busy[b as usize];
+        if *slot == 0 {
+            #[expect(clippy::cast_possible_truncation, reason = "at most one list per block")]
+            let k = self.busy_lists.len() as u32;
+            *slot = k;
+            self.busy_lists.push(Vec::new());
+        }
+        let list = &mut self.busy_lists[*slot as usize];
+        // Intervals touching [t0, t1] merge with it.
+        let a = list.partition_point(|iv| iv.1 < t0);
+        let b = list.partition_point(|iv| iv.0 <= t1);
+        if a == b {
+            list.insert(a, (t0, t1));
+        } else {
+            let merged = (list[a].0.min(t0), list[b - 1].1.max(t1));
+            list[a] = merged;
+            list.drain(a + 1..b);
+        }
     }
 
     /// Whether anybody (`me` included) holds a cell of block `b`.
@@ -275,7 +353,8 @@ impl Table {
     }
 
     pub(super) fn reserve(&mut self, cell: u32, t0: f64, t1: f64, robot: u32) {
-        self.block_holds[block_index(cell, self.width) as usize] += 1;
+        let block = block_index(cell, self.width);
+        self.mark_busy(block, t0, t1);
         let slot = &mut self.slot[cell as usize];
         if *slot == 0 {
             #[expect(clippy::cast_possible_truncation, reason = "at most one list per cell, and grids are capped at 8192 x 8192")]
@@ -287,22 +366,30 @@ impl Table {
         let h = Hold { t0, t1, robot };
         if t1.is_finite() {
             let at = list.finite.partition_point(|x| x.t0 <= t0);
+            // A robot's consecutive edges hold a shared cell back to back:
+            // one hold then covers both.
+            if let Some(prev) = at.checked_sub(1).map(|k| &mut list.finite[k])
+                && prev.robot == robot
+                && prev.t1 >= t0
+            {
+                prev.t1 = prev.t1.max(t1);
+                list.longest = list.longest.max(prev.t1 - prev.t0);
+                list.end = list.end.max(t1);
+                return;
+            }
             list.finite.insert(at, h);
+            self.block_holds[block as usize] += 1;
             list.longest = list.longest.max(t1 - t0);
             list.end = list.end.max(t1);
         } else {
             list.forever.push(h);
+            self.block_holds[block as usize] += 1;
         }
     }
 
     /// Whether nobody holds anything (a robot planned alone).
     pub(super) fn is_empty(&self) -> bool {
         self.lists.len() == 1
-    }
-
-    /// Holds on `cell` by robots other than `me`.
-    pub(super) fn holds(&self, cell: u32, me: u32) -> impl Iterator<Item = &Hold> + '_ {
-        self.lists[self.slot[cell as usize] as usize].iter().filter(move |h| h.robot != me)
     }
 
     /// The latest end of the holds on `cell` by robots other than `me` that
@@ -339,22 +426,57 @@ impl Table {
     }
 
     /// Free intervals of a set of cells (for robot `me`), in time order.
+    ///
+    /// The busy times are built as a union, one cell at a time: each
+    /// cell's finite holds come sorted by start, so each step is one linear
+    /// merge (one robot's pass holds most of a place's cells at nearly the
+    /// same times, so the union stays short).
     pub(super) fn free_intervals(&self, cells: &[u32], me: u32, margin: f64, busy: &mut Vec<(f64, f64)>) -> Vec<(f64, f64)> {
         busy.clear();
+        let mut merged: Vec<(f64, f64)> = Vec::new();
+        let mut parked = f64::INFINITY;
         for &c in cells {
-            busy.extend(self.holds(c, me).map(|h| (h.t0 - margin, h.t1 + margin)));
+            let list = &self.lists[self.slot[c as usize] as usize];
+            for h in list.forever.iter().filter(|h| h.robot != me) {
+                parked = parked.min(h.t0 - margin);
+            }
+            let mut holds = list.finite.iter().filter(|h| h.robot != me).map(|h| (h.t0 - margin, h.t1 + margin)).peekable();
+            if holds.peek().is_none() {
+                continue;
+            }
+            merged.clear();
+            let mut old = busy.iter().copied().peekable();
+            loop {
+                let next = match (old.peek(), holds.peek()) {
+                    (Some(a), Some(b)) => {
+                        if a.0 <= b.0 { old.next() } else { holds.next() }
+                    }
+                    (Some(_), None) => old.next(),
+                    (None, Some(_)) => holds.next(),
+                    (None, None) => break,
+                };
+                let Some((t0, t1)) = next else { break };
+                match merged.last_mut() {
+                    Some(last) if t0 <= last.1 => last.1 = last.1.max(t1),
+                    _ => merged.push((t0, t1)),
+                }
+            }
+            std::mem::swap(busy, &mut merged);
         }
-        busy.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
         let mut free = Vec::new();
-        let mut t = f64::NEG_INFINITY;
+        let mut t = 0.0f64;
         for &(a, b) in busy.iter() {
+            let a = a.min(parked);
             if a > t {
-                free.push((t.max(0.0), a));
+                free.push((t, a));
             }
             t = t.max(b);
+            if t >= parked {
+                break;
+            }
         }
-        if t < f64::INFINITY {
-            free.push((t.max(0.0), f64::INFINITY));
+        if t < parked {
+            free.push((t, parked));
         }
         free.retain(|(a, b)| b > a);
         free

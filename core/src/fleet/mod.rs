@@ -92,6 +92,8 @@ pub const DEFAULT_GAP_M: f32 = 0.5;
 pub const DEFAULT_MAX_ATTEMPTS: u32 = 8;
 /// Default most search states per robot and goal.
 pub const DEFAULT_MAX_STATES: usize = 200_000;
+/// Default most wall-clock time one plan may take, seconds.
+pub const DEFAULT_TIME_BUDGET_S: f64 = 30.0;
 /// Default planning horizon, seconds.
 pub const DEFAULT_HORIZON_S: f64 = 4.0 * 3600.0;
 /// Most robots in one request.
@@ -104,6 +106,8 @@ pub const MAX_GOALS: usize = 64;
 const START_SLACK_S: f64 = 1.0;
 /// Most repairs of one robot in one priority order (see `FleetPlanner::repair`).
 const MAX_REPAIRS: u32 = 3;
+/// Why a robot has no plan when the time budget ran out before its search.
+const OUT_OF_TIME: &str = "not searched: the time budget ran out";
 /// Time margin kept on both sides of every reservation, seconds.
 const TIME_MARGIN_S: f64 = 0.1;
 
@@ -122,11 +126,14 @@ pub struct FleetParams {
     pub max_states: usize,
     /// Latest time a plan may reach, seconds. Default: [`DEFAULT_HORIZON_S`].
     pub horizon_s: f64,
+    /// Most wall-clock time planning may take, seconds; checked between
+    /// single-robot searches. Default: [`DEFAULT_TIME_BUDGET_S`].
+    pub time_budget_s: f64,
 }
 
 impl Default for FleetParams {
     fn default() -> Self {
-        Self { separation_m: None, cell_m: DEFAULT_CELL_M, max_attempts: DEFAULT_MAX_ATTEMPTS, max_states: DEFAULT_MAX_STATES, horizon_s: DEFAULT_HORIZON_S }
+        Self { separation_m: None, cell_m: DEFAULT_CELL_M, max_attempts: DEFAULT_MAX_ATTEMPTS, max_states: DEFAULT_MAX_STATES, horizon_s: DEFAULT_HORIZON_S, time_budget_s: DEFAULT_TIME_BUDGET_S }
     }
 }
 
@@ -309,6 +316,16 @@ pub enum FleetError {
         /// Orders tried.
         attempts: u32,
     },
+    /// Planning ran out of its time budget.
+    #[error("planning stopped when its time budget of {budget_s} s ran out, in priority order {attempts}; robots without a plan then: {}", describe(.robots))]
+    OutOfTime {
+        /// The robots without a plan when time ran out.
+        robots: Vec<RobotIssue>,
+        /// Orders tried.
+        attempts: u32,
+        /// The budget, seconds.
+        budget_s: f64,
+    },
 }
 
 /// The first few issues in words (all of them are in the error's fields).
@@ -327,7 +344,7 @@ impl FleetError {
     pub fn robots(&self) -> Vec<String> {
         match self {
             Self::Invalid(_) | Self::TooManyRobots { .. } => Vec::new(),
-            Self::Robots(v) | Self::NoPlan { robots: v, .. } => v.iter().map(|i| i.robot.clone()).collect(),
+            Self::Robots(v) | Self::NoPlan { robots: v, .. } | Self::OutOfTime { robots: v, .. } => v.iter().map(|i| i.robot.clone()).collect(),
             Self::SameStart { a, b, .. } | Self::SameGoal { a, b, .. } => vec![a.clone(), b.clone()],
         }
     }
@@ -362,8 +379,8 @@ impl FleetPlanner {
         if !(params.cell_m.is_finite() && (0.1..=5.0).contains(&params.cell_m)) {
             return Err(FleetError::Invalid(format!("cell_m is {}, expected 0.1 to 5 metres", params.cell_m)));
         }
-        if !(params.horizon_s.is_finite() && params.horizon_s > 0.0) || params.max_attempts == 0 || params.max_states == 0 {
-            return Err(FleetError::Invalid("horizon_s, max_attempts and max_states must be positive".to_owned()));
+        if !(params.horizon_s.is_finite() && params.horizon_s > 0.0 && params.time_budget_s.is_finite() && params.time_budget_s > 0.0) || params.max_attempts == 0 || params.max_states == 0 {
+            return Err(FleetError::Invalid("horizon_s, time_budget_s, max_attempts and max_states must be positive".to_owned()));
         }
         let grid = CellGrid::new(g, params.cell_m, separation);
         let edge_sweeps = g.edges.iter().map(|e| Sweep::of(&grid, &e.geometry, v.pivot_rate_rad_s, space::is_turn(e.class))).collect();
@@ -595,6 +612,8 @@ impl FleetPlanner {
         if router.graph().nodes.len() != self.node_cells.len() || router.graph().edges.len() != self.edge_sweeps.len() {
             return Err(FleetError::Invalid("the fleet planner was prepared for another graph".to_owned()));
         }
+        let began = std::time::Instant::now();
+        let out_of_time = || began.elapsed().as_secs_f64() > self.params.time_budget_s;
         let legs = self.prepare(router, req)?;
         let ctxs = self.contexts(router, req, &legs)?;
         let alone = self.alone(router, req, &ctxs)?;
@@ -647,6 +666,7 @@ impl FleetPlanner {
                 let me = i as u32;
                 let result = match kept.get_mut(i).and_then(Option::take).filter(|_| k < keep) {
                     Some(f) => Ok(f),
+                    None if out_of_time() => Err(OUT_OF_TIME.to_owned()),
                     None => Searcher::new(self, router, &table, me, r).plan(&ctxs[i]),
                 };
                 match result {
@@ -659,13 +679,17 @@ impl FleetPlanner {
                 }
             }
             let mut planned: Vec<usize> = order.iter().copied().filter(|&i| found[i].is_some()).collect();
-            failed = self.repair(router, req, &ctxs, &alone, &start_cells, &mut table, &mut found, &mut planned, failed);
+            failed = self.repair(router, req, &ctxs, &alone, &start_cells, &mut table, &mut found, &mut planned, failed, &out_of_time);
             if failed.is_empty() {
                 let plans: Vec<RobotPlan> = found.into_iter().zip(&req.robots).zip(&alone).filter_map(|((f, r), a)| Some(f?.into_plan(r, a.plan.total_time_s))).collect();
                 return Ok(summarise(plans, req, attempts, planned.iter().map(|&i| req.robots[i].id.clone()).collect()));
             }
+            let issues = |failed: Vec<(usize, String)>| failed.into_iter().map(|(i, reason)| RobotIssue { robot: req.robots[i].id.clone(), reason }).collect();
+            if out_of_time() {
+                return Err(FleetError::OutOfTime { robots: issues(failed), attempts, budget_s: self.params.time_budget_s });
+            }
             if attempts >= self.params.max_attempts {
-                return Err(FleetError::NoPlan { robots: failed.into_iter().map(|(i, reason)| RobotIssue { robot: req.robots[i].id.clone(), reason }).collect(), attempts });
+                return Err(FleetError::NoPlan { robots: issues(failed), attempts });
             }
             for &(j, _) in &failed {
                 prio.learn(j, &order, &found);
@@ -700,6 +724,7 @@ impl FleetPlanner {
         found: &mut [Option<Found>],
         planned: &mut Vec<usize>,
         failed: Vec<(usize, String)>,
+        out_of_time: &dyn Fn() -> bool,
     ) -> Vec<(usize, String)> {
         let n = req.robots.len();
         let mut tries = vec![0u32; n];
@@ -713,7 +738,7 @@ impl FleetPlanner {
         while let Some((j, reason)) = queue.pop_front() {
             tries[j] += 1;
             let blockers: Vec<usize> = planned.iter().copied().filter(|&i| found[i].as_ref().is_some_and(|f| touches(f.parked_cells(), &alone[j].route))).collect();
-            if blockers.is_empty() || tries[j] > MAX_REPAIRS {
+            if blockers.is_empty() || tries[j] > MAX_REPAIRS || out_of_time() {
                 left.push((j, reason));
                 continue;
             }

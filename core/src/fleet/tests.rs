@@ -123,6 +123,12 @@ fn bad_fleets_name_the_robots() {
     let many: Vec<RobotSpec> = (0..=planner.capacity()).map(|k| robot(&format!("m{k}"), s, vec![Goal::Tree { tree_id: 2, side: Side::Left }])).collect();
     let e = planner.plan(&router, &FleetRequest { robots: many, moving: Vec::new() }).expect_err("too many");
     assert!(matches!(e, FleetError::TooManyRobots { .. }), "{e}");
+    let hasty = FleetPlanner::new(&router, FleetParams { time_budget_s: 1e-9, ..FleetParams::default() }).expect("planner");
+    let two = FleetRequest { robots: vec![robot("f", s, vec![Goal::Tree { tree_id: 2, side: Side::Left }]), robot("g", t, vec![Goal::Tree { tree_id: 3, side: Side::Left }])], moving: Vec::new() };
+    let e = hasty.plan(&router, &two).expect_err("no time");
+    assert!(matches!(e, FleetError::OutOfTime { .. }) && e.robots() == ["f", "g"], "{e}");
+    assert!(e.to_string().contains("time budget"), "{e}");
+    assert!(FleetPlanner::new(&router, FleetParams { time_budget_s: f64::NAN, ..FleetParams::default() }).is_err());
 }
 
 /// A simulated orchard's graph, built from its true trees and free space.
@@ -161,4 +167,48 @@ fn a_robot_alone_reaches_every_goal_the_router_reaches() {
         alone_matches_router(&block(4, 10, profile), &format!("block {profile:?}"));
         alone_matches_router(&simulated(40.0, 7, profile), &format!("simulated {profile:?}"));
     }
+}
+
+/// `n` robots on a simulated block, each starting just behind an access
+/// point and sent to a random tree (starts and goals a spacing apart): the
+/// instance of `benches/fleet.rs`.
+fn random_fleet(router: &Router, planner: &FleetPlanner, n: usize, seed: u64) -> FleetRequest {
+    use rand::{RngExt as _, SeedableRng as _};
+    let access: Vec<_> = router.graph().nodes.iter().filter(|nd| nd.kind == NodeKind::Access).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let sep = planner.min_spacing_m() + 0.1;
+    let (mut starts, mut goals): (Vec<Pose>, Vec<Pose>) = (Vec::new(), Vec::new());
+    let mut robots = Vec::new();
+    while robots.len() < n {
+        let a = access[rng.random_range(0..access.len())];
+        let b = access[rng.random_range(0..access.len())];
+        let s = Pose::new(a.pose.x - 0.3 * a.pose.heading.cos(), a.pose.y - 0.3 * a.pose.heading.sin(), a.pose.heading);
+        let far = |v: &[Pose], p: Pose| v.iter().all(|q| (q.x - p.x).hypot(q.y - p.y) > sep);
+        let (Some(tree_id), Some(side)) = (b.tree_id, b.side) else { continue };
+        if !far(&starts, s) || !far(&goals, b.pose) {
+            continue;
+        }
+        starts.push(s);
+        goals.push(b.pose);
+        robots.push(robot(&format!("robot-{}", robots.len()), s, vec![Goal::Tree { tree_id, side }]));
+    }
+    FleetRequest { robots, moving: Vec::new() }
+}
+
+#[test]
+fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
+    // 100 robots on a 1929-tree block (the fleet bench's instance), each
+    // parking for good at a tree in a one-way aisle: a
+    // robot parked early blocks its aisle for every robot behind it, so the
+    // order and the repairs decide whether a plan exists at all.
+    use crate::synth::{generate_scene, Family, SceneParams};
+    let scene = generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, 11) }).expect("scene");
+    let router = Router::new(scene.truth_nav(0.1, &RowParams::default(), &GraphParams::default()).expect("graph").graph);
+    let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+    let req = random_fleet(&router, &planner, 100, 107);
+    let plan = planner.plan(&router, &req).expect("plan");
+    assert_eq!(plan.plans.len(), 100);
+    assert_clean(&router, &planner, &plan.plans);
+    let alone = planner.independent(&router, &req).expect("independent");
+    assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "independent routes of 100 robots should conflict");
 }

@@ -9,42 +9,17 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use orchard_core::fleet::{check, CheckParams, FleetParams, FleetPlanner, FleetRequest, RobotSpec};
-use orchard_core::graph::{GraphParams, NodeKind, Pose, VehicleProfile};
-use orchard_core::route::{Goal, Router};
+use orchard_core::fleet::{check, CheckParams, FleetParams, FleetPlanner};
+use orchard_core::graph::{GraphParams, VehicleProfile};
+use orchard_core::route::Router;
 use orchard_core::rows::RowParams;
-use orchard_core::synth::{generate_scene, Family, SceneParams};
-use rand::{RngExt as _, SeedableRng as _};
+use orchard_core::synth::{generate_scene, random_fleet, Family, SceneParams};
 
 fn router(vehicle: VehicleProfile) -> Router {
     let scene = generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, 11) }).expect("scene");
     let nav = scene.truth_nav(0.1, &RowParams::default(), &GraphParams { vehicle, ..GraphParams::default() }).expect("graph");
     eprintln!("{} trees, {} rows, {} nodes, {} edges", scene.trees.len(), nav.rows.rows.len(), nav.graph.nodes.len(), nav.graph.edges.len());
     Router::new(nav.graph)
-}
-
-/// `n` robots on distinct access points (starts and goals each a separation apart).
-fn instance(router: &Router, planner: &FleetPlanner, n: usize, seed: u64) -> FleetRequest {
-    let g = router.graph();
-    let access: Vec<_> = g.nodes.iter().filter(|nd| nd.kind == NodeKind::Access).collect();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let sep = planner.min_spacing_m() + 0.1;
-    let (mut starts, mut goals): (Vec<Pose>, Vec<Pose>) = (Vec::new(), Vec::new());
-    let mut robots = Vec::new();
-    while robots.len() < n {
-        let a = access[rng.random_range(0..access.len())];
-        let b = access[rng.random_range(0..access.len())];
-        let s = Pose::new(a.pose.x - 0.3 * a.pose.heading.cos(), a.pose.y - 0.3 * a.pose.heading.sin(), a.pose.heading);
-        let far = |v: &[Pose], p: Pose| v.iter().all(|q| (q.x - p.x).hypot(q.y - p.y) > sep);
-        if !far(&starts, s) || !far(&goals, b.pose) {
-            continue;
-        }
-        starts.push(s);
-        goals.push(b.pose);
-        let (Some(tree_id), Some(side)) = (b.tree_id, b.side) else { continue };
-        robots.push(RobotSpec { id: format!("robot-{}", robots.len()), start: s, goals: vec![Goal::Tree { tree_id, side }], speed_mps: None, earliest_start_s: 0.0, dwell_s: 0.0 });
-    }
-    FleetRequest { robots, moving: Vec::new() }
 }
 
 fn bench(c: &mut Criterion) {
@@ -55,7 +30,7 @@ fn bench(c: &mut Criterion) {
         let mut group = c.benchmark_group(format!("fleet/{name}"));
         group.sample_size(10);
         for n in [20usize, 100] {
-            let req = instance(&router, &planner, n, 7 + n as u64);
+            let req = random_fleet(&router, planner.min_spacing_m() + 0.1, n, 7 + n as u64);
             let plan = match planner.plan(&router, &req) {
                 Ok(p) => p,
                 Err(e) => {

@@ -169,32 +169,6 @@ fn a_robot_alone_reaches_every_goal_the_router_reaches() {
     }
 }
 
-/// `n` robots on a simulated block, each starting just behind an access
-/// point and sent to a random tree (starts and goals a spacing apart): the
-/// instance of `benches/fleet.rs`.
-fn random_fleet(router: &Router, planner: &FleetPlanner, n: usize, seed: u64) -> FleetRequest {
-    use rand::{RngExt as _, SeedableRng as _};
-    let access: Vec<_> = router.graph().nodes.iter().filter(|nd| nd.kind == NodeKind::Access).collect();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let sep = planner.min_spacing_m() + 0.1;
-    let (mut starts, mut goals): (Vec<Pose>, Vec<Pose>) = (Vec::new(), Vec::new());
-    let mut robots = Vec::new();
-    while robots.len() < n {
-        let a = access[rng.random_range(0..access.len())];
-        let b = access[rng.random_range(0..access.len())];
-        let s = Pose::new(a.pose.x - 0.3 * a.pose.heading.cos(), a.pose.y - 0.3 * a.pose.heading.sin(), a.pose.heading);
-        let far = |v: &[Pose], p: Pose| v.iter().all(|q| (q.x - p.x).hypot(q.y - p.y) > sep);
-        let (Some(tree_id), Some(side)) = (b.tree_id, b.side) else { continue };
-        if !far(&starts, s) || !far(&goals, b.pose) {
-            continue;
-        }
-        starts.push(s);
-        goals.push(b.pose);
-        robots.push(robot(&format!("robot-{}", robots.len()), s, vec![Goal::Tree { tree_id, side }]));
-    }
-    FleetRequest { robots, moving: Vec::new() }
-}
-
 #[test]
 fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
     // 100 robots on a 1929-tree block (the fleet bench's instance), each
@@ -205,7 +179,8 @@ fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
     let scene = generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, 11) }).expect("scene");
     let router = Router::new(scene.truth_nav(0.1, &RowParams::default(), &GraphParams::default()).expect("graph").graph);
     let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
-    let req = random_fleet(&router, &planner, 100, 107);
+    let req = crate::synth::random_fleet(&router, planner.min_spacing_m() + 0.1, 100, 107);
+    assert_eq!(req.robots.len(), 100);
     let plan = planner.plan(&router, &req).expect("plan");
     assert_eq!(plan.plans.len(), 100);
     assert_clean(&router, &planner, &plan.plans);

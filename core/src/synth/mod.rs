@@ -77,7 +77,7 @@ use thiserror::Error;
 use crate::cloud::{CloudError, PointCloud};
 
 pub use lidar::{scan, LidarParams};
-pub use nav::{TruthNav, TruthNavError};
+pub use nav::{random_fleet, TruthNav, TruthNavError};
 pub use render::{render_bev_png, render_bev_png_file, DEFAULT_BEV_METRES_PER_PIXEL};
 pub use scene::{generate_scene, FamilySpec, Layout, Scene, SceneParams};
 pub use truth::{Label, PointCounts, Truth};

@@ -7,7 +7,9 @@ use thiserror::Error;
 
 use super::scene::Scene;
 use super::truth::TraversableGrid;
-use crate::graph::{self, GraphError, GraphParams, NavGraph};
+use crate::fleet::{FleetRequest, RobotSpec};
+use crate::graph::{self, GraphError, GraphParams, NavGraph, NodeKind, Pose};
+use crate::route::{Goal, Router};
 use crate::rows::{find_rows, RowError, RowMap, RowParams, RowTree};
 use crate::semantic::{CellState, Occupancy, SemanticError};
 
@@ -69,4 +71,38 @@ impl Scene {
         let graph = graph::build(&rows, &trees, Some(&grid), [0.0; 3], params)?;
         Ok(TruthNav { grid, trees, rows, graph })
     }
+}
+
+/// `n` robots for a fleet plan on `router`'s graph: each starts 0.3 m
+/// behind a random access point, facing its aisle's way, and is sent to a
+/// random tree; starts are more than `spacing_m` apart, and so are goals.
+/// The instance of the fleet benchmark and tests. On a graph too small for
+/// `n` it returns fewer robots, giving up after `1000 n` draws.
+#[must_use]
+pub fn random_fleet(router: &Router, spacing_m: f32, n: usize, seed: u64) -> FleetRequest {
+    use rand::{RngExt as _, SeedableRng as _};
+    let access: Vec<_> = router.graph().nodes.iter().filter(|nd| nd.kind == NodeKind::Access).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let (mut starts, mut goals): (Vec<Pose>, Vec<Pose>) = (Vec::new(), Vec::new());
+    let mut robots = Vec::new();
+    if access.is_empty() {
+        return FleetRequest { robots, moving: Vec::new() };
+    }
+    for _ in 0..n.saturating_mul(1000) {
+        if robots.len() == n {
+            break;
+        }
+        let a = access[rng.random_range(0..access.len())];
+        let b = access[rng.random_range(0..access.len())];
+        let s = Pose::new(a.pose.x - 0.3 * a.pose.heading.cos(), a.pose.y - 0.3 * a.pose.heading.sin(), a.pose.heading);
+        let far = |v: &[Pose], p: Pose| v.iter().all(|q| (q.x - p.x).hypot(q.y - p.y) > spacing_m);
+        let (Some(tree_id), Some(side)) = (b.tree_id, b.side) else { continue };
+        if !far(&starts, s) || !far(&goals, b.pose) {
+            continue;
+        }
+        starts.push(s);
+        goals.push(b.pose);
+        robots.push(RobotSpec { id: format!("robot-{}", robots.len()), start: s, goals: vec![Goal::Tree { tree_id, side }], speed_mps: None, earliest_start_s: 0.0, dwell_s: 0.0 });
+    }
+    FleetRequest { robots, moving: Vec::new() }
 }

@@ -178,7 +178,9 @@ fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
     use crate::synth::{generate_scene, Family, SceneParams};
     let scene = generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, 11) }).expect("scene");
     let router = Router::new(scene.truth_nav(0.1, &RowParams::default(), &GraphParams::default()).expect("graph").graph);
-    let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+    // Speed is the bench's business: a generous budget, so a busy test
+    // machine cannot fail this test.
+    let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 600.0, ..FleetParams::default() }).expect("planner");
     let req = crate::synth::random_fleet(&router, planner.min_spacing_m() + 0.1, 100, 107);
     assert_eq!(req.robots.len(), 100);
     let plan = planner.plan(&router, &req).expect("plan");

@@ -562,7 +562,8 @@ paths:
         inside a turn. Robots already moving (`moving`) are respected.
         Times are seconds from the request; poses are in the map frame.
         422 names the robots concerned (bad or unreachable goals, starts or
-        final goals too close, more robots than the orchard holds, no plan).
+        final goals too close, more robots than the orchard holds, no plan,
+        or no plan within the planner's time budget of 30 s).
       requestBody:
         required: true
         content:

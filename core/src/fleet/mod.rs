@@ -879,6 +879,7 @@ struct Priorities {
     bumps: Vec<u32>,
     /// Independent times, as order keys.
     time: Vec<i64>,
+    /// Each robot's cells alone (sorted), to blame blockers.
     route: Vec<Vec<u32>>,
 }
 

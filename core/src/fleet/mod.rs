@@ -692,7 +692,7 @@ impl FleetPlanner {
                 return Err(FleetError::NoPlan { robots: issues(failed), attempts });
             }
             for &(j, _) in &failed {
-                prio.learn(j, &order, &found);
+                prio.learn(j, &order, &found, &alone);
             }
             let mut next = prio.order();
             if tried.contains(&next) {
@@ -879,8 +879,6 @@ struct Priorities {
     bumps: Vec<u32>,
     /// Independent times, as order keys.
     time: Vec<i64>,
-    /// Each robot's cells alone (sorted), to blame blockers.
-    route: Vec<Vec<u32>>,
 }
 
 impl Priorities {
@@ -901,16 +899,15 @@ impl Priorities {
             soft_after,
             bumps: vec![0; n],
             time: alone.iter().map(|a| ordered(a.plan.total_time_s)).collect(),
-            route: alone.iter().map(|a| a.route.clone()).collect(),
         }
     }
 
     /// Robot `j` found no plan in `order`: it goes before the robots
     /// planned ahead of it that park on its way.
-    fn learn(&mut self, j: usize, order: &[usize], found: &[Option<Found>]) {
+    fn learn(&mut self, j: usize, order: &[usize], found: &[Option<Found>], alone: &[Alone]) {
         let mut blamed = false;
         for &i in order.iter().take_while(|&&i| i != j) {
-            if found[i].as_ref().is_some_and(|f| touches(f.parked_cells(), &self.route[j])) && !self.after[j].contains(&i) {
+            if found[i].as_ref().is_some_and(|f| touches(f.parked_cells(), &alone[j].route)) && !self.after[j].contains(&i) {
                 self.after[j].push(i);
                 blamed = true;
             }

@@ -626,13 +626,21 @@ impl Found {
         for ev in &self.events {
             match ev {
                 Event::Stand { cells, .. } => v.extend_from_slice(cells),
-                Event::Move { sweep: SweepRef::Edge(e), .. } => v.extend(planner.edge_sweeps[*e as usize].spans.iter().map(|s| s.cell)),
-                Event::Move { sweep: SweepRef::Owned(sw), .. } => v.extend(sw.spans.iter().map(|s| s.cell)),
+                Event::Move { .. } => Self::swept(ev, planner, &mut v),
             }
         }
         v.sort_unstable();
         v.dedup();
         v
+    }
+
+    /// Adds the cells a move sweeps to `v` (none for standing).
+    fn swept(ev: &Event, planner: &FleetPlanner, v: &mut Vec<u32>) {
+        match ev {
+            Event::Move { sweep: SweepRef::Edge(e), .. } => v.extend(planner.edge_sweeps[*e as usize].spans.iter().map(|s| s.cell)),
+            Event::Move { sweep: SweepRef::Owned(sw), .. } => v.extend(sw.spans.iter().map(|s| s.cell)),
+            Event::Stand { .. } => {}
+        }
     }
 
     /// The cells of the two stretches a robot cannot drive round, each
@@ -641,24 +649,19 @@ impl Found {
     /// the goal's aisle).
     pub(super) fn fixed_cells(&self, planner: &FleetPlanner, router: &Router) -> (Vec<u32>, Vec<u32>) {
         let g = router.graph();
-        let sweep_cells = |ev: &Event, v: &mut Vec<u32>| match ev {
-            Event::Move { sweep: SweepRef::Edge(e), .. } => v.extend(planner.edge_sweeps[*e as usize].spans.iter().map(|s| s.cell)),
-            Event::Move { sweep: SweepRef::Owned(sw), .. } => v.extend(sw.spans.iter().map(|s| s.cell)),
-            Event::Stand { .. } => {}
-        };
         let edge_of = |ev: &Event| match ev {
             Event::Move { sweep: SweepRef::Edge(e), .. } => Some(&g.edges[*e as usize]),
             _ => None,
         };
         let (mut exit, mut enter) = (Vec::new(), Vec::new());
         for ev in &self.events {
-            sweep_cells(ev, &mut exit);
+            Self::swept(ev, planner, &mut exit);
             if edge_of(ev).is_some_and(|e| FleetPlanner::wait_node(router, e.to)) {
                 break;
             }
         }
         for ev in self.events.iter().rev() {
-            sweep_cells(ev, &mut enter);
+            Self::swept(ev, planner, &mut enter);
             if edge_of(ev).is_some_and(|e| FleetPlanner::wait_node(router, e.from)) {
                 break;
             }

@@ -50,6 +50,24 @@ fn held_out_structured_orchard_is_detected_like_the_paper_or_better() {
 }
 
 #[test]
+fn trellis_rows_along_an_axis_get_boxes_of_the_right_length() {
+    // Seed 1002's rows run 3 degrees off y with trees 0.92 m apart: touching
+    // crowns whose box length along the row only their spacing tells. The
+    // weights trained on uniform row headings drew boxes far too long there
+    // (mIoU 0.54, F1 0.91).
+    let scene = generate_scene(&SceneParams { size_m: [50.0, 50.0], ..SceneParams::new(Family::Trellis, 1002) }).expect("scene");
+    let heading = scene.layout.row_heading_deg.expect("rows").rem_euclid(90.0);
+    assert!(heading.min(90.0 - heading) < 5.0, "rows at {heading} degrees");
+    let map = scan(&scene, &LidarParams::default()).expect("scan");
+    let ground = classify_ground(&map.cloud, &CsfParams::default()).expect("ground");
+    let found = shipped().detect(&map.cloud, &ground.terrain).expect("detects");
+    let truth: Vec<BevBox> = map.truth.trees.iter().map(|t| BevBox { min: t.bev_box.min, max: t.bev_box.max }).collect();
+    let s = evaluate(&found, &truth, 0.5);
+    assert!(truth.len() >= 300, "scene has {} trees", truth.len());
+    assert!(s.f1 >= 0.95 && s.miou >= 0.85, "F1 {:.3} mIoU {:.3} on {} trees ({} found)", s.f1, s.miou, s.truth, s.detections);
+}
+
+#[test]
 fn bare_ground_has_no_trees_and_a_small_map_still_works() {
     // 30 m of gently sloping bare ground, 20 points per square metre.
     let (mut x, mut y, mut z) = (Vec::new(), Vec::new(), Vec::new());

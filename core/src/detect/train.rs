@@ -6,10 +6,25 @@
 //! *variants*: a random fraction of the points kept (log-uniform from
 //! [`TrainParams::min_keep`] to 1, so the density channel sees the 30-fold
 //! range between downsampled and raw maps), x and y scaled by one random
-//! factor and z by another (the paper's scaling augmentation; the terrain
-//! model is scaled with them, so heights above ground stay exact). Every
-//! variant is cut into local maps and encoded as the detector will see it.
-//! Validation scenes come from seeds that training never draws.
+//! factor ([`TrainParams::xy_scale`]) and z by another (the paper's scaling
+//! augmentation; the terrain model is scaled with them, so heights above
+//! ground stay exact). Every variant is cut into local maps and encoded as
+//! the detector will see it. Validation scenes come from seeds that training
+//! never draws.
+//!
+//! Row directions: a SLAM map's frame is wherever the robot started, and it
+//! usually starts along a row, so rows running close to x or y are the common
+//! case in real maps. They are also the hard case for axis-aligned boxes:
+//! along such a row the box side is the crown's length along the row, which
+//! in a trellis hedge is only told by the spacing of its neighbours, while at
+//! a slant each side mixes both extents. Uniform headings gave 16 trellis
+//! scenes only two within 10 degrees of an axis, both widely spaced, and the
+//! boxes of tightly spaced trellis rows along x or y came out far too long
+//! (mIoU 0.54 and 0.76 on two such held-out scenes, against 0.87-0.92 on
+//! slanted rows). So [`TrainParams::axis_share`] of the structured and
+//! trellis training scenes get rows within 10 degrees of x or y. A family
+//! named twice in [`TrainParams::families`] gets twice the scenes (with
+//! other seeds).
 //!
 //! At batch time each tile is flipped and rotated by one of the eight
 //! symmetries of the square (a transpose and two flips), image and boxes
@@ -44,7 +59,7 @@ pub struct TrainParams {
     pub config: OdnConfig,
     /// Encoding.
     pub bev: BevParams,
-    /// Families trained on.
+    /// Families trained on; a family named twice gets twice the scenes.
     pub families: Vec<Family>,
     /// Training scenes per family.
     pub scenes_per_family: usize,
@@ -56,6 +71,13 @@ pub struct TrainParams {
     pub scene_size_m: f32,
     /// Smallest fraction of points a variant keeps.
     pub min_keep: f32,
+    /// Range of the x and y scale factor of a variant.
+    #[serde(default = "legacy_xy_scale")]
+    pub xy_scale: [f32; 2],
+    /// Share of the structured and trellis training scenes whose rows run
+    /// within 10 degrees of x or y (the rest: any direction).
+    #[serde(default)]
+    pub axis_share: f32,
     /// Passes over the training tiles (at most).
     pub epochs: usize,
     /// Tiles per step.
@@ -72,17 +94,47 @@ pub struct TrainParams {
     pub nms_iou: f32,
 }
 
+/// The x and y scale range of records written before the field existed.
+fn legacy_xy_scale() -> [f32; 2] {
+    [0.9, 1.1]
+}
+
+impl TrainParams {
+    /// Checks the data settings the random draws depend on.
+    ///
+    /// # Errors
+    /// A message naming the first bad field.
+    pub fn validate(&self) -> Result<(), String> {
+        let [lo, hi] = self.xy_scale;
+        if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
+            return Err(format!("xy_scale {:?}: must be two finite factors, 0 < low <= high", self.xy_scale));
+        }
+        if !(self.min_keep > 0.0 && self.min_keep <= 1.0) {
+            return Err(format!("min_keep {}: must be within (0, 1]", self.min_keep));
+        }
+        if !(0.0..=1.0).contains(&self.axis_share) {
+            return Err(format!("axis_share {}: must be within [0, 1]", self.axis_share));
+        }
+        if self.families.is_empty() || self.scenes_per_family == 0 {
+            return Err("no training scenes: name a family and at least one scene per family".into());
+        }
+        Ok(())
+    }
+}
+
 impl Default for TrainParams {
     fn default() -> Self {
         Self {
             config: OdnConfig::default(),
             bev: BevParams::default(),
-            families: vec![Family::Structured, Family::Trellis, Family::Upland, Family::Unstructured],
-            scenes_per_family: 16,
+            families: vec![Family::Structured, Family::Trellis, Family::Trellis, Family::Upland, Family::Unstructured],
+            scenes_per_family: 13,
             val_scenes_per_family: 3,
             variants: 2,
             scene_size_m: 40.0,
             min_keep: 0.05,
+            xy_scale: [0.8, 1.2],
+            axis_share: 0.5,
             epochs: 9,
             batch: 16,
             lr: 2e-3,
@@ -169,26 +221,27 @@ fn scaled_terrain(t: &TerrainModel, s: f32, sz: f32) -> Option<TerrainModel> {
 pub fn scene_samples(
     family: Family,
     seed: u64,
+    row_heading_deg: Option<f32>,
     size_m: f32,
     variants: usize,
-    augment: bool,
-    min_keep: f32,
+    augment: Option<(f32, [f32; 2])>,
     bev: &BevParams,
     rng: &mut ChaCha8Rng,
 ) -> Result<Vec<Sample>, DetectError> {
     let err = |e: String| DetectError::Weights(format!("training data ({family} seed {seed}): {e}"));
-    let scene = generate_scene(&SceneParams { size_m: [size_m, size_m], ..SceneParams::new(family, seed) }).map_err(|e| err(e.to_string()))?;
-    let voxel = if augment { [0.03, 0.05, 0.1][rng.random_range(0..3)] } else { 0.05 };
+    let scene = generate_scene(&SceneParams { size_m: [size_m, size_m], row_heading_deg, ..SceneParams::new(family, seed) }).map_err(|e| err(e.to_string()))?;
+    let voxel = if augment.is_some() { [0.03, 0.05, 0.1][rng.random_range(0..3)] } else { 0.05 };
     let lidar = LidarParams { voxel_m: Some(voxel), ..LidarParams::default() };
     let map = scan(&scene, &lidar).map_err(|e| err(e.to_string()))?;
     let ground = classify_ground(&map.cloud, &CsfParams::default()).map_err(|e| err(e.to_string()))?;
     let mut out = Vec::new();
     for v in 0..variants.max(1) {
-        let (keep, s, sz) = if augment && v > 0 {
-            let keep = (rng.random_range(min_keep.ln()..=0.0_f32)).exp();
-            (keep, rng.random_range(0.9..=1.1_f32), rng.random_range(0.85..=1.15_f32))
-        } else {
-            (1.0, 1.0, 1.0)
+        let (keep, s, sz) = match augment {
+            Some((min_keep, xy)) if v > 0 => {
+                let keep = (rng.random_range(min_keep.ln()..=0.0_f32)).exp();
+                (keep, rng.random_range(xy[0]..=xy[1]), rng.random_range(0.85..=1.15_f32))
+            }
+            _ => (1.0, 1.0, 1.0),
         };
         let (xs, ys, zs) = (map.cloud.x(), map.cloud.y(), map.cloud.z());
         let (mut x, mut y, mut z) = (Vec::new(), Vec::new(), Vec::new());
@@ -317,6 +370,7 @@ pub fn detect_samples(model: &Odn, samples: &[Sample], config: &OdnConfig, bev: 
 /// When the data cannot be made or the configuration is invalid.
 pub fn train(params: &TrainParams, report: &mut dyn FnMut(&TrainEvent)) -> Result<(Odn, WeightsHeader), DetectError> {
     params.config.validate().map_err(DetectError::Weights)?;
+    params.validate().map_err(DetectError::Weights)?;
     if params.config.cells != params.bev.cells {
         return Err(DetectError::Weights(format!("network takes {} cells, encoding makes {}", params.config.cells, params.bev.cells)));
     }
@@ -328,13 +382,17 @@ pub fn train(params: &TrainParams, report: &mut dyn FnMut(&TrainEvent)) -> Resul
     for (fi, &family) in params.families.iter().enumerate() {
         for k in 0..params.scenes_per_family {
             let seed = params.seed * 1000 + (fi * 100 + k) as u64;
-            train_set.extend(scene_samples(family, seed, params.scene_size_m, params.variants, true, params.min_keep, &params.bev, &mut rng)?);
+            #[expect(clippy::cast_precision_loss, reason = "scene counts")]
+            let near_axis = matches!(family, Family::Structured | Family::Trellis) && (k as f32 + 0.5) < params.axis_share * params.scenes_per_family as f32;
+            let heading = near_axis.then(|| if rng.random_bool(0.5) { 0.0 } else { 90.0 } + rng.random_range(-10.0..=10.0_f32));
+            let augment = Some((params.min_keep, params.xy_scale));
+            train_set.extend(scene_samples(family, seed, heading, params.scene_size_m, params.variants, augment, &params.bev, &mut rng)?);
             done += 1;
             report(&TrainEvent::Scene { done, total, tiles: train_set.len() + val_set.len() });
         }
         for k in 0..params.val_scenes_per_family {
             let seed = VALIDATION_SEED_BASE + (fi * 100 + k) as u64;
-            val_set.extend(scene_samples(family, seed, params.scene_size_m, 1, false, 1.0, &params.bev, &mut rng)?);
+            val_set.extend(scene_samples(family, seed, None, params.scene_size_m, 1, None, &params.bev, &mut rng)?);
             done += 1;
             report(&TrainEvent::Scene { done, total, tiles: train_set.len() + val_set.len() });
         }
@@ -464,5 +522,31 @@ mod tests {
             let nb = boxes[0];
             assert!(x > nb.min[0] && x < nb.max[0] && y > nb.min[1] && y < nb.max[1], "t={t}: pixel ({x},{y}) outside {nb:?}");
         }
+    }
+
+    #[test]
+    fn bad_data_settings_are_refused_before_any_work() {
+        assert!(TrainParams::default().validate().is_ok());
+        for bad in [
+            TrainParams { xy_scale: [1.2, 0.8], ..TrainParams::default() },
+            TrainParams { xy_scale: [0.0, 1.0], ..TrainParams::default() },
+            TrainParams { xy_scale: [f32::NAN, 1.0], ..TrainParams::default() },
+            TrainParams { axis_share: 1.5, ..TrainParams::default() },
+            TrainParams { min_keep: 0.0, ..TrainParams::default() },
+            TrainParams { families: Vec::new(), ..TrainParams::default() },
+        ] {
+            let err = train(&bad, &mut |_| {}).err().expect("refused");
+            assert!(matches!(err, DetectError::Weights(_)), "{err}");
+        }
+    }
+
+    #[test]
+    fn records_without_the_new_fields_read_as_what_they_trained_with() {
+        let mut v = serde_json::to_value(TrainParams::default()).expect("serialise");
+        let o = v.as_object_mut().expect("object");
+        o.remove("xy_scale");
+        o.remove("axis_share");
+        let p: TrainParams = serde_json::from_value(v).expect("old record");
+        assert_eq!((p.xy_scale, p.axis_share), ([0.9, 1.1], 0.0));
     }
 }

@@ -60,6 +60,13 @@ pub struct SceneParams {
     pub obstacles_per_ha: f32,
     /// Weed clumps per hectare (greenhouses get none). Default: [`DEFAULT_WEED_CLUMPS_PER_HA`].
     pub weed_clumps_per_ha: f32,
+    /// Row heading, degrees from +x, for the structured and trellis families
+    /// (greenhouse rows run along x or y and upland rows follow the contours,
+    /// so those ignore it). Default `None`: drawn at random. Every other draw
+    /// is the same either way, so a scene differs from its seed's default in
+    /// its rows' direction only.
+    #[serde(default)]
+    pub row_heading_deg: Option<f32>,
 }
 
 impl Default for SceneParams {
@@ -79,6 +86,7 @@ impl SceneParams {
             headland_m: DEFAULT_HEADLAND_M,
             obstacles_per_ha: DEFAULT_OBSTACLES_PER_HA,
             weed_clumps_per_ha: DEFAULT_WEED_CLUMPS_PER_HA,
+            row_heading_deg: None,
         }
     }
 
@@ -104,6 +112,11 @@ impl SceneParams {
         }
         if !(self.weed_clumps_per_ha.is_finite() && (0.0..=100_000.0).contains(&self.weed_clumps_per_ha)) {
             return bad("weed_clumps_per_ha", self.weed_clumps_per_ha, "must be within 0..=100000");
+        }
+        if let Some(h) = self.row_heading_deg {
+            if !h.is_finite() {
+                return bad("row_heading_deg", h, "must be finite");
+            }
         }
         Ok(())
     }
@@ -485,7 +498,10 @@ impl Builder {
         let heading = match family {
             Family::Greenhouse => if r.random_bool(0.5) { 0.0 } else { 90.0 },
             Family::Upland => self.contour_heading(),
-            _ => uni(&mut self.rng, 0.0, 180.0),
+            _ => {
+                let drawn = uni(&mut self.rng, 0.0, 180.0);
+                self.p.row_heading_deg.map_or(drawn, |h| h.rem_euclid(180.0))
+            }
         };
         let r = &mut self.rng;
         let (amp, wl) = match family {
@@ -1033,6 +1049,29 @@ mod tests {
         }
         let p = SceneParams { obstacles_per_ha: -1.0, ..SceneParams::default() };
         assert!(generate_scene(&p).is_err());
+        let p = SceneParams { row_heading_deg: Some(f32::NAN), ..SceneParams::default() };
+        assert!(matches!(generate_scene(&p), Err(SynthError::InvalidParam { name: "row_heading_deg", .. })));
+    }
+
+    #[test]
+    fn a_chosen_row_heading_turns_the_rows_and_keeps_the_other_draws() {
+        for family in [Family::Structured, Family::Trellis] {
+            let drawn = generate_scene(&small(family, 3)).expect("valid");
+            for heading in [3.0_f32, 92.0, 181.0] {
+                let p = SceneParams { row_heading_deg: Some(heading), ..small(family, 3) };
+                let s = generate_scene(&p).expect("valid");
+                assert_eq!(s.layout.row_heading_deg, Some(heading.rem_euclid(180.0)), "{family}");
+                assert_eq!(s.layout.row_spacing_m, drawn.layout.row_spacing_m, "{family}: spacing is drawn as before");
+                let row = s.rows.iter().max_by_key(|r| r.tree_ids.len()).expect("rows");
+                let (a, b) = (row.polyline[0], row.polyline[row.polyline.len() - 1]);
+                let seen = (b[1] - a[1]).atan2(b[0] - a[0]).to_degrees().rem_euclid(180.0);
+                let off = (seen - heading.rem_euclid(180.0)).rem_euclid(180.0);
+                assert!(off.min(180.0 - off) < 10.0, "{family} {heading}: row runs at {seen}");
+            }
+        }
+        // Families whose rows have their own rule ignore it.
+        let g = generate_scene(&SceneParams { row_heading_deg: Some(30.0), ..small(Family::Greenhouse, 3) }).expect("valid");
+        assert!(g.layout.row_heading_deg.is_some_and(|h| h == 0.0 || h == 90.0));
     }
 
     #[test]

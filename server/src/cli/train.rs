@@ -18,8 +18,9 @@ pub(crate) struct TrainArgs {
     /// Where to write the weights.
     #[arg(long, default_value = "core/weights/odn.bin")]
     out: PathBuf,
-    /// Families to train on (comma separated); greenhouse is held out by default.
-    #[arg(long, value_delimiter = ',', default_value = "structured,trellis,upland,unstructured")]
+    /// Families to train on (comma separated; a family named twice gets twice
+    /// the scenes); greenhouse is held out by default.
+    #[arg(long, value_delimiter = ',', default_value = "structured,trellis,trellis,upland,unstructured")]
     families: Vec<Family>,
     /// Training scenes per family.
     #[arg(long, default_value_t = TrainParams::default().scenes_per_family)]
@@ -33,6 +34,10 @@ pub(crate) struct TrainArgs {
     /// Scene side, metres.
     #[arg(long, default_value_t = TrainParams::default().scene_size_m)]
     scene_size: f32,
+    /// Share of structured and trellis training scenes with rows within 10
+    /// degrees of x or y (as in SLAM maps started along a row).
+    #[arg(long, default_value_t = TrainParams::default().axis_share)]
+    axis_share: f32,
     /// Epochs at most.
     #[arg(long, default_value_t = TrainParams::default().epochs)]
     epochs: usize,
@@ -66,6 +71,7 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<()> {
         val_scenes_per_family: args.val_scenes,
         variants: args.variants,
         scene_size_m: args.scene_size,
+        axis_share: args.axis_share,
         epochs: args.epochs,
         batch: args.batch,
         lr: args.lr,

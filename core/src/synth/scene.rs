@@ -113,10 +113,10 @@ impl SceneParams {
         if !(self.weed_clumps_per_ha.is_finite() && (0.0..=100_000.0).contains(&self.weed_clumps_per_ha)) {
             return bad("weed_clumps_per_ha", self.weed_clumps_per_ha, "must be within 0..=100000");
         }
-        if let Some(h) = self.row_heading_deg {
-            if !h.is_finite() {
-                return bad("row_heading_deg", h, "must be finite");
-            }
+        if let Some(h) = self.row_heading_deg
+            && !h.is_finite()
+        {
+            return bad("row_heading_deg", h, "must be finite");
         }
         Ok(())
     }

@@ -535,7 +535,7 @@ mod tests {
             TrainParams { min_keep: 0.0, ..TrainParams::default() },
             TrainParams { families: Vec::new(), ..TrainParams::default() },
         ] {
-            let Err(err) = train(&bad, &mut |_| {}) else { panic!("{:?} was accepted", bad.xy_scale) };
+            let Err(err) = train(&bad, &mut |_| {}) else { panic!("{bad:?} was accepted") };
             assert!(matches!(err, DetectError::Weights(_)), "{err}");
         }
     }

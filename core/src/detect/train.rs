@@ -379,13 +379,13 @@ pub fn train(params: &TrainParams, report: &mut dyn FnMut(&TrainEvent)) -> Resul
     let total = params.families.len() * (params.scenes_per_family + params.val_scenes_per_family);
     let (mut train_set, mut val_set) = (Vec::new(), Vec::new());
     let mut done = 0;
+    let augment = Some((params.min_keep, params.xy_scale));
     for (fi, &family) in params.families.iter().enumerate() {
         for k in 0..params.scenes_per_family {
             let seed = params.seed * 1000 + (fi * 100 + k) as u64;
             #[expect(clippy::cast_precision_loss, reason = "scene counts")]
             let near_axis = matches!(family, Family::Structured | Family::Trellis) && (k as f32 + 0.5) < params.axis_share * params.scenes_per_family as f32;
             let heading = near_axis.then(|| if rng.random_bool(0.5) { 0.0 } else { 90.0 } + rng.random_range(-10.0..=10.0_f32));
-            let augment = Some((params.min_keep, params.xy_scale));
             train_set.extend(scene_samples(family, seed, heading, params.scene_size_m, params.variants, augment, &params.bev, &mut rng)?);
             done += 1;
             report(&TrainEvent::Scene { done, total, tiles: train_set.len() + val_set.len() });

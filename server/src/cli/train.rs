@@ -19,9 +19,10 @@ pub(crate) struct TrainArgs {
     #[arg(long, default_value = "core/weights/odn.bin")]
     out: PathBuf,
     /// Families to train on (comma separated; a family named twice gets twice
-    /// the scenes); greenhouse is held out by default.
-    #[arg(long, value_delimiter = ',', default_value = "structured,trellis,trellis,upland,unstructured")]
-    families: Vec<Family>,
+    /// the scenes). Default: the shipped recipe's, structured, trellis twice,
+    /// upland and unstructured (greenhouse is held out).
+    #[arg(long, value_delimiter = ',')]
+    families: Option<Vec<Family>>,
     /// Training scenes per family.
     #[arg(long, default_value_t = TrainParams::default().scenes_per_family)]
     scenes: usize,
@@ -66,7 +67,7 @@ pub(crate) struct TrainArgs {
 
 pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let mut p = TrainParams {
-        families: args.families.clone(),
+        families: args.families.clone().unwrap_or_else(|| TrainParams::default().families),
         scenes_per_family: args.scenes,
         val_scenes_per_family: args.val_scenes,
         variants: args.variants,

@@ -78,6 +78,12 @@ pub struct TrainParams {
     /// within 10 degrees of x or y (the rest: any direction).
     #[serde(default)]
     pub axis_share: f32,
+    /// Train on at most this many local maps, drawn at random from the
+    /// scenes' tiles (`None`: all of them). Comparisons between local-map
+    /// sizes use it to give every size the same number of local maps from
+    /// the same scenes.
+    #[serde(default)]
+    pub max_tiles: Option<usize>,
     /// Passes over the training tiles (at most).
     pub epochs: usize,
     /// Tiles per step.
@@ -115,6 +121,9 @@ impl TrainParams {
         if !(0.0..=1.0).contains(&self.axis_share) {
             return Err(format!("axis_share {}: must be within [0, 1]", self.axis_share));
         }
+        if self.max_tiles == Some(0) {
+            return Err("max_tiles 0: must be at least 1 (or unset for every tile)".into());
+        }
         if self.families.is_empty() || self.scenes_per_family == 0 {
             return Err("no training scenes: name a family and at least one scene per family".into());
         }
@@ -135,6 +144,7 @@ impl Default for TrainParams {
             min_keep: 0.05,
             xy_scale: [0.8, 1.2],
             axis_share: 0.5,
+            max_tiles: None,
             epochs: 9,
             batch: 16,
             lr: 2e-3,
@@ -397,6 +407,13 @@ pub fn train(params: &TrainParams, report: &mut dyn FnMut(&TrainEvent)) -> Resul
             report(&TrainEvent::Scene { done, total, tiles: train_set.len() + val_set.len() });
         }
     }
+    if let Some(cap) = params.max_tiles.filter(|&cap| cap < train_set.len()) {
+        // A random subset, the same for every run with this seed and data.
+        for i in (1..train_set.len()).rev() {
+            train_set.swap(i, rng.random_range(0..=i));
+        }
+        train_set.truncate(cap);
+    }
     let data_s = start.elapsed().as_secs_f64();
 
     let plain = Device::flex();
@@ -534,10 +551,40 @@ mod tests {
             TrainParams { axis_share: 1.5, ..TrainParams::default() },
             TrainParams { min_keep: 0.0, ..TrainParams::default() },
             TrainParams { families: Vec::new(), ..TrainParams::default() },
+            TrainParams { max_tiles: Some(0), ..TrainParams::default() },
         ] {
             let Err(err) = train(&bad, &mut |_| {}) else { panic!("{bad:?} was accepted") };
             assert!(matches!(err, DetectError::Weights(_)), "{err}");
         }
+    }
+
+    #[test]
+    fn max_tiles_caps_the_local_maps_trained_on() {
+        // One 30 m scene cut into 5 m maps sliding 3 m (81 tiles), a tiny
+        // network: the cap leaves 3 tiles, so one epoch is 2 steps of 2.
+        let p = TrainParams {
+            config: OdnConfig { cells: 32, stem: 4, widths: [4, 4, 4], blocks: [1, 1, 1], neck: 4 },
+            bev: BevParams { tile_size_m: 5.0, stride_m: 3.0, cells: 32, ..BevParams::default() },
+            families: vec![Family::Structured],
+            scenes_per_family: 1,
+            val_scenes_per_family: 1,
+            variants: 1,
+            scene_size_m: 30.0,
+            max_tiles: Some(3),
+            epochs: 1,
+            batch: 2,
+            ..TrainParams::default()
+        };
+        let (mut scene_tiles, mut steps) = (0, Vec::new());
+        let (_, header) = train(&p, &mut |e| match e {
+            TrainEvent::Scene { done: 1, tiles, .. } => scene_tiles = *tiles,
+            TrainEvent::Step { step, steps: n, .. } => steps.push((*step, *n)),
+            _ => {}
+        })
+        .expect("tiny run");
+        assert!(scene_tiles > 3, "the scene gave only {scene_tiles} tiles");
+        assert_eq!(header.training["train_tiles"], 3);
+        assert_eq!(steps, [(1, 2), (2, 2)]);
     }
 
     #[test]
@@ -546,7 +593,8 @@ mod tests {
         let o = v.as_object_mut().expect("object");
         o.remove("xy_scale");
         o.remove("axis_share");
+        o.remove("max_tiles");
         let p: TrainParams = serde_json::from_value(v).expect("old record");
-        assert_eq!((p.xy_scale, p.axis_share), ([0.9, 1.1], 0.0));
+        assert_eq!((p.xy_scale, p.axis_share, p.max_tiles), ([0.9, 1.1], 0.0, None));
     }
 }

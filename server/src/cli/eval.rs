@@ -167,7 +167,9 @@ fn eval_detect(args: &EvalDetectArgs) -> anyhow::Result<()> {
     println!("{:<28} {:>6} {:>6} | {:>6} {:>6} {:>6} {:>6} {:>6} ms per local map (features, total)", "family / detector", "trees", "found", "mIoU", "AP50", "P50", "R50", "F1");
     // (family, keep, density, scored) for the density report.
     let mut by_density: Vec<(Family, f32, Scored)> = Vec::new();
-    for family in args.families.clone().unwrap_or_else(|| Family::ALL.to_vec()) {
+    let mut every_family: Vec<Scored> = Vec::new();
+    let families = args.families.clone().unwrap_or_else(|| Family::ALL.to_vec());
+    for &family in &families {
         let (mut odn_full, mut chm_full) = (Vec::new(), Vec::new());
         let (mut feat_s, mut total_s, mut tiles_n) = (0.0, 0.0, 0usize);
         for &seed in &args.seeds {
@@ -198,6 +200,10 @@ fn eval_detect(args: &EvalDetectArgs) -> anyhow::Result<()> {
         let held_out = if odn.header().training["params"]["families"].as_array().is_some_and(|a| !a.iter().any(|v| v.as_str() == Some(family.name()))) { " (family held out from training)" } else { "" };
         print_scores(&format!("{family} / 3d-odn"), &pooled(&odn_full.iter().collect::<Vec<_>>()), &format!("{:.1}, {:.1}{held_out}", per_tile(feat_s), per_tile(total_s)));
         print_scores(&format!("{family} / chm-maxima"), &pooled(&chm_full.iter().collect::<Vec<_>>()), "");
+        every_family.extend(odn_full);
+    }
+    if families.len() > 1 {
+        print_scores("all families / 3d-odn", &pooled(&every_family.iter().collect::<Vec<_>>()), "every tree pooled");
     }
     println!();
     println!("3d-odn by point density (points per m2 of map), all families pooled");

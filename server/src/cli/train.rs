@@ -12,6 +12,9 @@ use orchard_core::detect::odn::encode_weights;
 use orchard_core::detect::train::{train, TrainEvent, TrainParams};
 use orchard_core::synth::Family;
 
+/// The canopy diameter the default stride leaves as overlap, metres.
+const CANOPY_M: f32 = 2.0;
+
 /// Arguments of `orchard train`. Defaults are the shipped model's.
 #[derive(Debug, Args)]
 pub(crate) struct TrainArgs {
@@ -39,6 +42,22 @@ pub(crate) struct TrainArgs {
     /// degrees of x or y (as in SLAM maps started along a row).
     #[arg(long, default_value_t = TrainParams::default().axis_share)]
     axis_share: f32,
+    /// Train on at most this many local maps, drawn at random (default: all).
+    #[arg(long)]
+    max_tiles: Option<usize>,
+    /// Local-map side, metres.
+    #[arg(long, default_value_t = TrainParams::default().bev.tile_size_m)]
+    tile_size: f32,
+    /// Distance between local maps, metres (default: the side less a 2 m
+    /// canopy, as the paper slides its 10 m maps by 8 m).
+    #[arg(long)]
+    stride: Option<f32>,
+    /// Grid cells per local-map side (a multiple of 16).
+    #[arg(long, default_value_t = TrainParams::default().bev.cells)]
+    cells: usize,
+    /// Fewest points for a non-empty pillar.
+    #[arg(long, default_value_t = TrainParams::default().bev.min_points)]
+    min_points: u32,
     /// Epochs at most.
     #[arg(long, default_value_t = TrainParams::default().epochs)]
     epochs: usize,
@@ -73,6 +92,7 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<()> {
         variants: args.variants,
         scene_size_m: args.scene_size,
         axis_share: args.axis_share,
+        max_tiles: args.max_tiles,
         epochs: args.epochs,
         batch: args.batch,
         lr: args.lr,
@@ -80,6 +100,11 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         ..TrainParams::default()
     };
+    p.bev.tile_size_m = args.tile_size;
+    p.bev.stride_m = args.stride.unwrap_or(args.tile_size - CANOPY_M);
+    p.bev.cells = args.cells;
+    p.config.cells = args.cells;
+    p.bev.min_points = args.min_points;
     if let Some(b) = &args.blocks {
         p.config.blocks = [b[0], b[1], b[2]];
     }

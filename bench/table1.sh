@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# The paper's Table 1, accuracy column: one 3D-ODN trained and evaluated per
+# local-map size and grid (5/10/20 m x 64/128/256 cells). The speed columns
+# come from `cargo bench -p orchard-core --bench detect` (table1/*).
+#
+#   bash bench/table1.sh                 # all nine cells
+#   bash bench/table1.sh 10:128 20:64    # some of them
+#
+# Every cell gets the same training budget: 2000 local maps (drawn at random
+# from the scenes' tiles), 4 epochs, batch 16, the shipped network shape and
+# data recipe otherwise. 5 m and 10 m maps are cut from the same 42 scenes;
+# a 40 m scene holds only 18 maps of 20 m, so that size gets 114 scenes to
+# reach 2000. Maps slide by their side less a 2 m canopy (the paper's 10 m
+# by 8 m). Evaluation: `orchard eval detect` on seeds 1003-1004 (never
+# trained on), full density, every family; the pooled mIoU is over every
+# tree of the ten scenes. Results go to $OUT (default /tmp/table1): weights,
+# logs and summary.tsv. Run it on an otherwise idle machine: the minutes it
+# reports are wall-clock.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+out=${OUT:-/tmp/table1}
+tiles=${TILES:-2000}
+epochs=${EPOCHS:-4}
+mkdir -p "$out"
+cargo build --release -q -p orchard-server
+bin="$out/orchard"
+cp target/release/orchard "$bin"   # later builds do not touch the running binary
+
+cells=("$@")
+[ ${#cells[@]} -gt 0 ] || cells=(5:64 10:64 20:64 5:128 10:128 20:128 5:256 10:256 20:256)
+[ -f "$out/summary.tsv" ] || printf 'size_m\tcells\ttrain_min\tval_miou\tmiou\tap50\tf1\tstructured\ttrellis\tgreenhouse\tupland\tunstructured\n' > "$out/summary.tsv"
+
+for cell in "${cells[@]}"; do
+  size=${cell%%:*}; grid=${cell##*:}
+  scenes=7; [ "$size" = 20 ] && scenes=19
+  name="s${size}_r${grid}"
+  echo "== $size m, $grid cells: training"
+  start=$(date +%s)
+  "$bin" train --out "$out/$name.bin" --tile-size "$size" --cells "$grid" \
+    --scenes "$scenes" --val-scenes 1 --max-tiles "$tiles" --epochs "$epochs" --minutes 600 \
+    2> "$out/$name.train.log"
+  minutes=$(python3 -c "print(round(($(date +%s) - $start) / 60, 1))")
+  echo "== $size m, $grid cells: evaluating (trained in $minutes min)"
+  "$bin" eval detect --weights "$out/$name.bin" --seeds 1003,1004 --keep 1 > "$out/$name.eval.txt"
+  python3 - "$out/$name" "$size" "$grid" "$minutes" >> "$out/summary.tsv" <<'PY'
+import json, sys
+base, size, grid, minutes = sys.argv[1:]
+rows = {}
+for line in open(base + ".eval.txt"):
+    if " / 3d-odn" in line and "|" in line:
+        name = line.split(" / ")[0].strip()
+        rows[name] = line.split("|")[1].split()
+val = json.load(open(base + ".json"))["training"]["best_epoch"]["val_miou"]
+fam = [rows.get(f, ["nan"])[0] for f in ("structured", "trellis", "greenhouse", "upland", "unstructured")]
+a = rows["all families"]
+print("\t".join([size, grid, minutes, f"{val:.3f}", a[0], a[1], a[4], *fam]))
+PY
+  tail -1 "$out/summary.tsv"
+done

@@ -23,7 +23,8 @@ out=${OUT:-/tmp/table1}
 tiles=${TILES:-2000}
 epochs=${EPOCHS:-4}
 mkdir -p "$out"
-cargo build --release -q -p orchard-server
+# Training and evaluation need no Rerun: leave its ~400 crates out of the build.
+cargo build --release -q -p orchard-server --no-default-features
 bin="$out/orchard"
 cp target/release/orchard "$bin"   # later builds do not touch the running binary
 

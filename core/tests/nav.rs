@@ -226,6 +226,100 @@ fn graph_invariants_hold_for_both_profiles() {
     }
 }
 
+/// Headland segments between neighbouring turn-around points (the edges
+/// along a headland: no corridor of their own), as (from, to) points.
+fn along_headland(g: &NavGraph) -> Vec<([f32; 2], [f32; 2])> {
+    along_headland_by_corridor(g).into_iter().map(|(_, s)| s).collect()
+}
+
+/// [`along_headland`] with the corridors of the two ends' turn-around points.
+fn along_headland_by_corridor(g: &NavGraph) -> Vec<((Option<u32>, Option<u32>), ([f32; 2], [f32; 2]))> {
+    g.edges
+        .iter()
+        .filter(|e| e.class == EdgeClass::Headland && e.corridor_id.is_none())
+        .map(|e| {
+            let (a, b) = (g.nodes[e.from as usize], g.nodes[e.to as usize]);
+            ((a.corridor_id, b.corridor_id), ([a.pose.x, a.pose.y], [b.pose.x, b.pose.y]))
+        })
+        .collect()
+}
+
+fn point_segment(p: [f32; 2], a: [f32; 2], b: [f32; 2]) -> f32 {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let t = (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / (d[0] * d[0] + d[1] * d[1]).max(1e-9)).clamp(0.0, 1.0);
+    (p[0] - a[0] - t * d[0]).hypot(p[1] - a[1] - t * d[1])
+}
+
+#[test]
+fn a_deep_headland_gets_a_lane_each_way_and_a_shallow_one_keeps_one() {
+    let vehicle = VehicleProfile::differential_drive();
+    let gap = 2.0 * vehicle.pivot_radius_m() + orchard_core::graph::HEADLAND_LANE_GAP_M;
+    let mid = |s: &([f32; 2], [f32; 2])| [0.5 * (s.0[0] + s.1[0]), 0.5 * (s.0[1] + s.1[1])];
+    // For each stretch between two corridors' turn-around points, the way
+    // back between the same two (the nearer, if both ends of the block have
+    // one): how far apart the two lie, and on which side (positive: left).
+    let spacing = |segs: &[((Option<u32>, Option<u32>), ([f32; 2], [f32; 2]))]| -> Vec<f32> {
+        segs.iter()
+            .map(|(c, s)| {
+                let m = mid(s);
+                let back = segs
+                    .iter()
+                    .filter(|(o, _)| o.0 == c.1 && o.1 == c.0)
+                    .map(|(_, o)| o)
+                    .min_by(|a, b| {
+                        let (ma, mb) = (mid(a), mid(b));
+                        (ma[0] - m[0]).hypot(ma[1] - m[1]).total_cmp(&(mb[0] - m[0]).hypot(mb[1] - m[1]))
+                    })
+                    .unwrap_or_else(|| panic!("no way back along {s:?}"));
+                let apart = [point_segment(s.0, back.0, back.1), point_segment(s.1, back.0, back.1), point_segment(back.0, s.0, s.1), point_segment(back.1, s.0, s.1)].into_iter().fold(f32::INFINITY, f32::min);
+                let (d, q) = ([s.1[0] - s.0[0], s.1[1] - s.0[1]], mid(back));
+                let left = d[0] * (q[1] - m[1]) - d[1] * (q[0] - m[0]);
+                if left < 0.0 { -apart } else { apart }
+            })
+            .collect()
+    };
+    // The default 7 m headland: two one-way lanes a vehicle pass apart, the
+    // other way always on the left (right-hand traffic); one lane asked for,
+    // both ways share one line.
+    let s = scene(Family::Structured, 2);
+    let grid = truth_grid(&s);
+    let m = find_rows(&row_trees(&s), Some(&grid), &RowParams::default()).expect("rows");
+    for lanes in [2u8, 1] {
+        let g = build(&m, &row_trees(&s), Some(&grid), [0.0; 3], &GraphParams { vehicle, headland_lanes: lanes, ..GraphParams::default() }).expect("graph");
+        let segs = along_headland_by_corridor(&g);
+        assert!(segs.len() >= 2 * (m.corridors.len() - 1), "{lanes} lanes: {} headland segments for {} corridors", segs.len(), m.corridors.len());
+        // A stretch has two lanes (the way back on the left, a lane apart)
+        // or one (both ways on one line): an obstacle in the headland, or
+        // rows ending too close to the block's edge, keep one lane there.
+        let mut two = 0;
+        for ((_, seg), apart) in segs.iter().zip(spacing(&segs)) {
+            let is_two = apart > 0.8 * gap;
+            assert!(is_two || apart.abs() < 0.05, "{lanes} lanes: segment {seg:?} has the way back {apart:.2} m to its left, expected 0 or about {gap:.2}");
+            two += usize::from(is_two);
+        }
+        eprintln!("{lanes} lanes: {two} of {} headland segments have a lane of their own", segs.len());
+        if lanes == 2 {
+            assert!(2 * two >= segs.len(), "two lanes on only {two} of {} headland segments", segs.len());
+        } else {
+            assert_eq!(two, 0);
+        }
+        let seen = reachable(&g, g.nodes.iter().find(|n| n.kind == NodeKind::Access).expect("access").id);
+        let lost: Vec<_> = g.nodes.iter().filter(|n| !seen[n.id as usize]).map(|n| (n.kind, n.pose.x, n.pose.y, n.pose.heading)).collect();
+        assert!(lost.is_empty(), "{lanes} lanes: {} nodes unreachable: {lost:?}", lost.len());
+    }
+    // A 4 m headland has no room for a second lane: one line both ways.
+    let shallow = generate_scene(&SceneParams { headland_m: 4.0, ..SceneParams::new(Family::Structured, 2) }).expect("scene");
+    let (g, _) = graph_of(&shallow, vehicle);
+    let segs = along_headland(&g);
+    assert!(!segs.is_empty());
+    assert!(segs.iter().all(|s| along_headland(&g).iter().any(|o| o.0 == s.1 && o.1 == s.0)), "a 4 m headland got two lanes");
+    // Neither 0 nor 3 lanes.
+    for lanes in [0u8, 3] {
+        let e = build(&m, &row_trees(&s), Some(&grid), [0.0; 3], &GraphParams { vehicle, headland_lanes: lanes, ..GraphParams::default() }).expect_err("lanes");
+        assert!(e.to_string().contains("headland_lanes"), "{e}");
+    }
+}
+
 /// Where the geometry ends, driven from `start`.
 fn end_pose(route: &Route, start: Pose) -> Pose {
     route.geometry.iter().fold(start, |p, piece| piece.end_pose(p.heading))

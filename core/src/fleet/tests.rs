@@ -4,6 +4,11 @@ use crate::rows::{find_rows, RowParams, RowTree};
 
 /// `rows` rows of `per_row` trees, 3 m apart along x, rows 5 m apart.
 fn block(rows: usize, per_row: usize, profile: VehicleProfile) -> Router {
+    block_with(rows, per_row, &GraphParams { vehicle: profile, ..GraphParams::default() })
+}
+
+/// [`block`] with any graph parameters.
+fn block_with(rows: usize, per_row: usize, params: &GraphParams) -> Router {
     let mut trees = Vec::new();
     for r in 0..rows {
         for k in 0..per_row {
@@ -12,7 +17,7 @@ fn block(rows: usize, per_row: usize, profile: VehicleProfile) -> Router {
         }
     }
     let rows = find_rows(&trees, None, &RowParams::default()).expect("rows");
-    Router::new(build(&rows, &trees, None, [0.0; 3], &GraphParams { vehicle: profile, ..GraphParams::default() }).expect("graph"))
+    Router::new(build(&rows, &trees, None, [0.0; 3], params).expect("graph"))
 }
 
 fn robot(id: &str, start: Pose, goals: Vec<Goal>) -> RobotSpec {
@@ -72,6 +77,31 @@ fn a_crowded_block_conflicts_when_planned_independently_and_not_jointly() {
     let plan = planner.plan(&router, &req).expect("fleet plan");
     assert_clean(&router, &planner, &plan.plans);
     assert!(plan.makespan_s <= 1.5 * plan.lower_bound_makespan_s, "makespan {} vs bound {}", plan.makespan_s, plan.lower_bound_makespan_s);
+}
+
+#[test]
+fn robots_driving_opposite_ways_along_a_headland_pass_on_two_lanes() {
+    // `north` leaves corridor 2 at the east headland for corridor 5, `south`
+    // leaves corridor 4 for corridor 1: their headland stretches overlap,
+    // opposite ways. On one lane one must wait until the other is through;
+    // on two they pass.
+    let mut extra = Vec::new();
+    for lanes in [1u8, 2] {
+        let router = block_with(6, 12, &GraphParams { headland_lanes: lanes, ..GraphParams::default() });
+        let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+        let north = robot("north", behind(&router, 22, Side::Left), vec![Goal::Tree { tree_id: 58, side: Side::Left }]);
+        let south = robot("south", behind(&router, 46, Side::Left), vec![Goal::Tree { tree_id: 10, side: Side::Left }]);
+        let req = FleetRequest { robots: vec![north, south], moving: Vec::new() };
+        if lanes == 1 {
+            let alone = planner.independent(&router, &req).expect("independent");
+            assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "one lane: alone, the two should meet head-on");
+        }
+        let plan = planner.plan(&router, &req).expect("plan");
+        assert_clean(&router, &planner, &plan.plans);
+        extra.push(plan.makespan_s - plan.lower_bound_makespan_s);
+    }
+    assert!(extra[1] < 3.0, "two lanes: {:.1} s over the bound", extra[1]);
+    assert!(extra[0] > extra[1] + 5.0, "one lane {:.1} s over the bound, two {:.1} s", extra[0], extra[1]);
 }
 
 #[test]

@@ -1,8 +1,8 @@
 //! Building the graph from rows, corridors and the traversability grid.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
-use super::{dubins, Edge, EdgeClass, GraphError, GraphParams, Lane, NavGraph, Node, NodeKind, Piece, Pose, RowFootprint, Side, VehicleKind, VehicleProfile};
+use super::{dubins, Edge, EdgeClass, GraphError, GraphParams, HEADLAND_LANE_GAP_M, Lane, NavGraph, Node, NodeKind, Piece, Pose, RowFootprint, Side, VehicleKind, VehicleProfile};
 use crate::rows::{polyline_dist, Corridor, RowMap, RowTree};
 use crate::semantic::{CellState, Occupancy};
 
@@ -40,6 +40,9 @@ const BRIDGE_ROUNDS: usize = 4;
 /// [`GraphError::NoRows`], [`GraphError::UnknownTree`], [`GraphError::InvalidParameter`].
 pub fn build(rows: &RowMap, trees: &[RowTree], grid: Option<&Occupancy>, origin: [f64; 3], params: &GraphParams) -> Result<NavGraph, GraphError> {
     params.vehicle.validate()?;
+    if !(1..=2).contains(&params.headland_lanes) {
+        return Err(GraphError::InvalidParameter { name: "headland_lanes", value: f64::from(params.headland_lanes), expected: "1 or 2" });
+    }
     if rows.rows.is_empty() {
         return Err(GraphError::NoRows);
     }
@@ -78,6 +81,7 @@ struct Builder<'a> {
     grid: Option<&'a Occupancy>,
     vehicle: VehicleProfile,
     reach: u32,
+    headland_lanes: u8,
     g: NavGraph,
     lane_ends: Vec<LaneEnd>,
 }
@@ -87,7 +91,7 @@ impl<'a> Builder<'a> {
         let footprints = rows.rows.iter().map(|r| RowFootprint { id: r.id, polyline: r.polyline.clone(), half_width_m: 0.5 * r.mean_crown_m }).collect();
         let bounds = grid.map_or_else(|| bounds_of(rows), Occupancy::bounds);
         let g = NavGraph { origin, vehicle: params.vehicle, direction: rows.direction, nodes: Vec::new(), edges: Vec::new(), rows: footprints, lanes: Vec::new(), bounds };
-        Self { rows, grid, vehicle: params.vehicle, reach: params.ackermann_reach, g, lane_ends: Vec::new() }
+        Self { rows, grid, vehicle: params.vehicle, reach: params.ackermann_reach, headland_lanes: params.headland_lanes, g, lane_ends: Vec::new() }
     }
 
     fn node(&mut self, pose: Pose, kind: NodeKind, corridor: Option<u32>) -> u32 {
@@ -196,73 +200,191 @@ impl<'a> Builder<'a> {
     fn pivot_headlands(&mut self) {
         let n_corr = self.rows.corridors.len();
         let r = self.vehicle.pivot_radius_m();
-        // Turn-around point per (corridor, end).
+        let hw = self.vehicle.half_width_m();
+        let tp_ok = |c: &Corridor, p: [f32; 2]| {
+            let disc_ok = self.grid.is_none_or(|g| g.disc_is_free(p[0], p[1], r));
+            // Past both bounding rows' ends by the crown and the pivot circle, so the
+            // headland segments between neighbouring turn-around points clear them too.
+            let past_ends = [c.right_row, c.left_row].into_iter().flatten().all(|id| {
+                let row = &self.g.rows[id as usize];
+                row_clearance(p, &row.polyline).1 >= row.half_width_m + r
+            });
+            disc_ok && past_ends && self.g.rows.iter().all(|row| polyline_dist(p, &row.polyline) >= row.half_width_m + r)
+        };
+        // Turn-around point per (corridor, end), and its depth where it lies
+        // straight out of the corridor end.
         let mut tps: Vec<[Option<[f32; 2]>; 2]> = vec![[None, None]; n_corr];
+        let mut depth: Vec<[Option<f32>; 2]> = vec![[None, None]; n_corr];
         for (k, c) in self.rows.corridors.iter().enumerate() {
-            let tp_ok = |p: [f32; 2]| {
-                let disc_ok = self.grid.is_none_or(|g| g.disc_is_free(p[0], p[1], r));
-                // Past both bounding rows' ends by the crown and the pivot circle, so the
-                // headland segments between neighbouring turn-around points clear them too.
-                let past_ends = [c.right_row, c.left_row].into_iter().flatten().all(|id| {
-                    let row = &self.g.rows[id as usize];
-                    row_clearance(p, &row.polyline).1 >= row.half_width_m + r
-                });
-                disc_ok && past_ends && self.g.rows.iter().all(|row| polyline_dist(p, &row.polyline) >= row.half_width_m + r)
-            };
             for (e, end) in c.ends.iter().enumerate() {
                 let (s, co) = end.outward.sin_cos();
                 let mut d = 0.0;
                 while d + r <= end.headland_depth_m.max(0.0) + 1e-3 {
                     let p = [end.point[0] + co * d, end.point[1] + s * d];
-                    if tp_ok(p) {
+                    if tp_ok(c, p) {
                         tps[k][e] = Some(p);
+                        depth[k][e] = Some(d);
                         break;
                     }
                     d += TP_STEP_M;
                 }
                 if tps[k][e].is_none() {
-                    tps[k][e] = self.side_turn_around(end.point, end.outward, &tp_ok);
+                    tps[k][e] = self.side_turn_around(end.point, end.outward, &|p| tp_ok(c, p));
                 }
             }
         }
-        // Nodes at each turn-around point: arrivals and departures by heading.
-        let mut arrivals: HashMap<(usize, usize), Vec<u32>> = HashMap::new();
-        let mut departures: HashMap<(usize, usize), Vec<u32>> = HashMap::new();
+        // Headland segments: each turn-around point to the next one along the
+        // headland that a clear segment reaches, past a corridor end without
+        // one (or a blocked stretch).
+        let mut links: [Vec<(usize, usize)>; 2] = [Vec::new(), Vec::new()];
+        for (e, links) in links.iter_mut().enumerate() {
+            for k in 0..n_corr.saturating_sub(1) {
+                let Some(a) = tps[k][e] else { continue };
+                let next = (k + 1..n_corr.min(k + 1 + TP_SKIP)).find(|&j| tps[j][e].is_some_and(|b| self.pieces_clear(&[Piece::Line { from: a, to: b }], hw)));
+                links.extend(next.map(|j| (k, j)));
+            }
+        }
+        // A second, outer lane along each stretch of headland between two
+        // turn-around points that lie straight out of their corridors, where
+        // one more point fits a lane further out beyond each and the stretch
+        // between those is clear too. Elsewhere one lane serves both ways.
+        // The outer point lies along the corridor's outward line, far enough
+        // that the lanes are a gap apart across the headland: further where
+        // rows meet the headland at a slant, none below 30 degrees.
+        let lane_gap = 2.0 * r + HEADLAND_LANE_GAP_M;
+        let mut outer: Vec<[Option<[f32; 2]>; 2]> = vec![[None, None]; n_corr];
+        if self.headland_lanes >= 2 {
+            for (e, links) in links.iter().enumerate() {
+                for (k, c) in self.rows.corridors.iter().enumerate() {
+                    let (Some(tp), Some(d)) = (tps[k][e], depth[k][e]) else { continue };
+                    // The headland's direction here: between the neighbouring points it links to.
+                    let prev = links.iter().find(|l| l.1 == k).and_then(|l| tps[l.0][e]).unwrap_or(tp);
+                    let next = links.iter().find(|l| l.0 == k).and_then(|l| tps[l.1][e]).unwrap_or(tp);
+                    let along = [next[0] - prev[0], next[1] - prev[1]];
+                    let len = along[0].hypot(along[1]);
+                    let end = &c.ends[e];
+                    let (s, co) = end.outward.sin_cos();
+                    let sin = if len > 1e-3 { (along[0] * s - along[1] * co).abs() / len } else { 0.0 };
+                    if sin < 0.5 {
+                        continue;
+                    }
+                    let dist = lane_gap / sin;
+                    let p = [tp[0] + co * dist, tp[1] + s * dist];
+                    if d + dist + r <= end.headland_depth_m + 1e-3 && tp_ok(c, p) && self.pieces_clear(&[Piece::Line { from: tp, to: p }], hw) {
+                        outer[k][e] = Some(p);
+                    }
+                }
+            }
+        }
+        let two_lane = |k: usize, j: usize, e: usize| match (outer[k][e], outer[j][e]) {
+            (Some(a), Some(b)) => self.pieces_clear(&[Piece::Line { from: a, to: b }], hw).then_some((a, b)),
+            _ => None,
+        };
+        let stretches: [Vec<(usize, usize, Option<([f32; 2], [f32; 2])>)>; 2] = [0, 1].map(|e| links[e].iter().map(|&(k, j)| (k, j, two_lane(k, j, e))).collect());
+        // Outer points that no two-lane stretch uses get no nodes.
+        let mut used = vec![[false; 2]; n_corr];
+        for (e, st) in stretches.iter().enumerate() {
+            for &(k, j, two) in st {
+                if two.is_some() {
+                    used[k][e] = true;
+                    used[j][e] = true;
+                }
+            }
+        }
+        for (o, u) in outer.iter_mut().zip(&used) {
+            for e in 0..2 {
+                if !u[e] {
+                    o[e] = None;
+                }
+            }
+        }
+        // Nodes at each turn-around point, arrivals and departures by heading,
+        // keyed by (corridor, end, lane: 0 the inner point, 1 the outer).
+        let mut arrivals: HashMap<(usize, usize, usize), Vec<u32>> = HashMap::new();
+        let mut departures: HashMap<(usize, usize, usize), Vec<u32>> = HashMap::new();
         let ends = self.lane_ends.clone();
         for le in &ends {
             let Some(tp) = tps[le.corridor][le.end] else { continue };
             let cp = self.g.nodes[le.node as usize].pose;
             let cid = Some(self.rows.corridors[le.corridor].id);
             let line = vec![Piece::Line { from: [cp.x, cp.y], to: tp }];
-            if !self.pieces_clear(&line, self.vehicle.half_width_m()) {
+            if !self.pieces_clear(&line, hw) {
                 continue;
             }
             if le.exit {
                 let h = heading_of([cp.x, cp.y], tp, cp.heading);
                 let n = self.node(Pose::new(tp[0], tp[1], h), NodeKind::TurnAround, cid);
                 self.edge(le.node, n, line, EdgeClass::Headland, None, cid);
-                arrivals.entry((le.corridor, le.end)).or_default().push(n);
+                arrivals.entry((le.corridor, le.end, 0)).or_default().push(n);
             } else {
                 let h = heading_of(tp, [cp.x, cp.y], cp.heading);
                 let n = self.node(Pose::new(tp[0], tp[1], h), NodeKind::TurnAround, cid);
                 self.edge(n, le.node, vec![Piece::Line { from: tp, to: [cp.x, cp.y] }], EdgeClass::Headland, None, cid);
-                departures.entry((le.corridor, le.end)).or_default().push(n);
+                departures.entry((le.corridor, le.end, 0)).or_default().push(n);
             }
         }
-        // Along the headland between neighbouring turn-around points, both
-        // ways; past a corridor end without one (or a blocked stretch) to
-        // the next turn-around point that a clear segment reaches.
-        #[expect(clippy::needless_range_loop, reason = "e indexes both ends of two corridors")]
-        for e in 0..2 {
-            for k in 0..n_corr.saturating_sub(1) {
-                let Some(a) = tps[k][e] else { continue };
-                let hw = self.vehicle.half_width_m();
-                let next = (k + 1..n_corr.min(k + 1 + TP_SKIP)).find_map(|j| {
-                    let b = tps[j][e]?;
-                    self.pieces_clear(&[Piece::Line { from: a, to: b }], hw).then_some((j, b))
-                });
-                let Some((j, b)) = next else { continue };
-                for (from, to, fk, tk) in [(a, b, k, j), (b, a, j, k)] {
+        // Which way a stretch's outer lane runs: the way that has the outside
+        // on its right (right-hand traffic).
+        let k_to_j_outer = |k: usize, j: usize, e: usize| {
+            let (a, b) = (tps[k][e].expect("linked"), tps[j][e].expect("linked"));
+            let h = heading_of(a, b, 0.0);
+            let out = self.rows.corridors[k].ends[e].outward;
+            h.sin() * out.cos() - h.cos() * out.sin() > 0.0
+        };
+        // Whether the outer lane leaves from, and arrives at, each outer point.
+        let mut lane_leaves = vec![[false; 2]; n_corr];
+        let mut lane_arrives = vec![[false; 2]; n_corr];
+        for (e, st) in stretches.iter().enumerate() {
+            for &(k, j, two) in st {
+                if two.is_some() {
+                    let (from, to) = if k_to_j_outer(k, j, e) { (k, j) } else { (j, k) };
+                    lane_leaves[from][e] = true;
+                    lane_arrives[to][e] = true;
+                }
+            }
+        }
+        // A turn-around point and the outer one beyond it: out to where the
+        // outer lane leaves, in from where it arrives. Driving out and
+        // straight back is no turn, so no pivot joins the two ways.
+        let mut no_pivot: HashSet<(u32, u32)> = HashSet::new();
+        for (k, o) in outer.iter().enumerate() {
+            for e in 0..2 {
+                let (Some(tp), Some(op)) = (tps[k][e], o[e]) else { continue };
+                let cid = Some(self.rows.corridors[k].id);
+                let mut pair = [None; 4];
+                for (i, (from, to, fl, tl, wanted)) in [(tp, op, 0, 1, lane_leaves[k][e]), (op, tp, 1, 0, lane_arrives[k][e])].into_iter().enumerate() {
+                    if !wanted {
+                        continue;
+                    }
+                    let h = heading_of(from, to, 0.0);
+                    let dep = self.node(Pose::new(from[0], from[1], h), NodeKind::TurnAround, cid);
+                    let arr = self.node(Pose::new(to[0], to[1], h), NodeKind::TurnAround, cid);
+                    self.edge(dep, arr, vec![Piece::Line { from, to }], EdgeClass::Headland, None, cid);
+                    departures.entry((k, e, fl)).or_default().push(dep);
+                    arrivals.entry((k, e, tl)).or_default().push(arr);
+                    pair[2 * i] = Some(dep);
+                    pair[2 * i + 1] = Some(arr);
+                }
+                if let [Some(out_dep), Some(out_arr), Some(in_dep), Some(in_arr)] = pair {
+                    no_pivot.insert((in_arr, out_dep));
+                    no_pivot.insert((out_arr, in_dep));
+                }
+            }
+        }
+        // Along the headland: one lane both ways, or on a two-lane stretch
+        // the outer lane for the direction that has the outside on its right.
+        for (e, st) in stretches.iter().enumerate() {
+            for &(k, j, two) in st {
+                let (a, b) = (tps[k][e].expect("linked"), tps[j][e].expect("linked"));
+                let outer_way = k_to_j_outer(k, j, e);
+                for (fk, tk, ab) in [(k, j, true), (j, k, false)] {
+                    // Two lanes: this way on the outer lane or on the inner, never both.
+                    let use_outer = two.is_some() && ab == outer_way;
+                    let (from, to) = match two {
+                        Some((oa, ob)) if use_outer => if ab { (oa, ob) } else { (ob, oa) },
+                        _ => if ab { (a, b) } else { (b, a) },
+                    };
+                    let lane = usize::from(use_outer);
                     let seg = vec![Piece::Line { from, to }];
                     if !self.pieces_clear(&seg, hw) {
                         continue;
@@ -272,16 +394,21 @@ impl<'a> Builder<'a> {
                     let arr = self.node(Pose::new(to[0], to[1], h), NodeKind::TurnAround, Some(self.rows.corridors[tk].id));
                     let row = self.rows.corridors[k].left_row;
                     self.edge(dep, arr, seg, EdgeClass::Headland, row, None);
-                    departures.entry((fk, e)).or_default().push(dep);
-                    arrivals.entry((tk, e)).or_default().push(arr);
+                    departures.entry((fk, e, lane)).or_default().push(dep);
+                    arrivals.entry((tk, e, lane)).or_default().push(arr);
                 }
             }
         }
         // Pivots: every arrival to every departure at the same point.
-        for (key, arr) in &arrivals {
-            let Some(dep) = departures.get(key) else { continue };
-            for &a in arr {
+        let mut keys: Vec<_> = arrivals.keys().copied().collect();
+        keys.sort_unstable();
+        for key in keys {
+            let Some(dep) = departures.get(&key) else { continue };
+            for &a in &arrivals[&key] {
                 for &d in dep {
+                    if no_pivot.contains(&(a, d)) {
+                        continue;
+                    }
                     let (pa, pd) = (self.g.nodes[a as usize].pose, self.g.nodes[d as usize].pose);
                     let piece = Piece::Pivot { at: [pa.x, pa.y], from_heading: pa.heading, to_heading: pd.heading };
                     self.edge(a, d, vec![piece], EdgeClass::Turn, None, self.g.nodes[a as usize].corridor_id);

@@ -30,7 +30,16 @@
 //!    are joined by pivot edges: the only place the vehicle turns on the spot.
 //!    Headland segments join each turn-around point to the next one along
 //!    the headland that a clear segment reaches (skipping corridor ends
-//!    without one or a blocked stretch).
+//!    without one or a blocked stretch). With `headland_lanes` 2, where
+//!    every turn-around point of a headland lies straight out of its
+//!    corridor and a second one fits twice the pivot radius plus
+//!    [`HEADLAND_LANE_GAP_M`] further out, the headland gets two one-way
+//!    lanes, the outer one for the direction that has the outside on its
+//!    right; the two points of a corridor end are joined both ways, so a
+//!    robot turns into either lane and back. Robots travelling opposite
+//!    ways along a headland then pass each other instead of one waiting
+//!    until the other has cleared the whole stretch (what a fleet plan on
+//!    a one-lane headland must do).
 //! 4. Headlands, Ackermann: a Dubins path of the minimum turning radius from
 //!    each corridor's exit to the entries of corridors up to
 //!    `ackermann_reach` away at the same end, kept only where it clears the
@@ -218,6 +227,12 @@ impl VehicleProfile {
     }
 }
 
+/// Default lanes along a differential-drive headland, where it has room.
+pub const DEFAULT_HEADLAND_LANES: u8 = 2;
+/// Gap between the pivot circles of two robots in neighbouring headland
+/// lanes, metres: the lanes lie twice the pivot radius plus this apart.
+pub const HEADLAND_LANE_GAP_M: f32 = 1.0;
+
 /// Parameters of graph building.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
@@ -228,11 +243,17 @@ pub struct GraphParams {
     /// up to `max(2 * reach, 8)`, only where needed to keep every access point
     /// reachable). Default: [`DEFAULT_ACKERMANN_REACH`].
     pub ackermann_reach: u32,
+    /// Differential drive: lanes along each headland, 1 or 2. With 2, a
+    /// headland deep enough for a second row of turn-around points one
+    /// vehicle pass further out gets one lane per direction (right-hand
+    /// traffic), so robots meet there without one backing off; a headland
+    /// without room keeps one lane for both ways. Default: [`DEFAULT_HEADLAND_LANES`].
+    pub headland_lanes: u8,
 }
 
 impl Default for GraphParams {
     fn default() -> Self {
-        Self { vehicle: VehicleProfile::default(), ackermann_reach: DEFAULT_ACKERMANN_REACH }
+        Self { vehicle: VehicleProfile::default(), ackermann_reach: DEFAULT_ACKERMANN_REACH, headland_lanes: DEFAULT_HEADLAND_LANES }
     }
 }
 

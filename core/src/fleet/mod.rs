@@ -46,7 +46,9 @@
 //!    stretch into another's goal, which that one cannot drive round, comes
 //!    after it (in one aisle, the deepest goal is reached first); one
 //!    parking anywhere else on another's way comes after it where the
-//!    rules allow, waiting for it to pass rather than sending it round. Ties by longer routes first. Robots not yet planned
+//!    rules allow, waiting for it to pass rather than sending it round, and
+//!    so do one standing ahead of another in its start aisle and one whose
+//!    way passes another's start. Ties by longer routes first. Robots not yet planned
 //!    hold their starts until they could have left; a robot planned
 //!    earlier may drive through such a start after that, and the later
 //!    robot must then leave in time.
@@ -588,10 +590,12 @@ impl FleetPlanner {
             let me = i as u32;
             match Searcher::new(self, router, &table, me, r).plan(&ctxs[i]) {
                 Ok(p) => {
-                    let (route, (_, enter), park) = (p.cells(self), p.fixed_cells(self, router), p.parked_cells().to_vec());
+                    let (route, (exit, enter), park) = (p.cells(self), p.fixed_cells(self, router), p.parked_cells().to_vec());
+                    let mut start = self.grid.disc_cells([r.start.x, r.start.y]);
+                    start.sort_unstable();
                     let mut plan = p.into_plan(r, 0.0);
                     plan.independent_s = plan.total_time_s;
-                    out.push(Alone { plan, route, enter, park });
+                    out.push(Alone { plan, route, exit, enter, park, start });
                 }
                 Err(reason) => issues.push(RobotIssue { robot: r.id.clone(), reason }),
             }
@@ -851,8 +855,10 @@ fn touches(cells: &[u32], way: &[u32]) -> bool {
 struct Alone {
     plan: RobotPlan,
     route: Vec<u32>,
+    exit: Vec<u32>,
     enter: Vec<u32>,
     park: Vec<u32>,
+    start: Vec<u32>,
 }
 
 /// "Must go before" between robots, from which priority orders are made.
@@ -860,17 +866,23 @@ struct Alone {
 /// - Hard: a robot parking on the stretch into another's goal (from its
 ///   last wait place on, which it cannot drive round) comes after it, or
 ///   that one could never pass.
-/// - Soft: a robot parking anywhere else on another's way comes after it
-///   when the hard rules allow, so it waits for the other to pass instead
-///   of sending it round (on the fleet bench's 100 robots this took the
-///   makespan from 1.71 to 1.45 times its bound; the rule was first kept
-///   to the other's start aisle).
+/// - Soft, followed where the hard rules allow: a robot parking anywhere
+///   else on another's way comes after it, so it waits for the other to
+///   pass instead of sending it round; a robot standing ahead of another in
+///   that one's start aisle comes after it (the one behind is planned
+///   first, and the one ahead must then leave in time rather than stand in
+///   its way); a robot whose way passes another's start, beyond its own
+///   start aisle, comes after that one (which has left by then). On the
+///   fleet bench's 100 robots over four random fleets these took the
+///   makespan from 1.46-1.79 times its bound (one fleet without a plan) to
+///   1.16-1.54 (again one without), with fewer priority orders; the
+///   first rule was once kept to the other's start aisle.
 /// - Learnt: when a robot finds no plan, it goes before each robot planned
 ///   ahead of it that parks on its way alone; robots with no such blocker
 ///   gain rank instead.
 ///
-/// Robots standing on others' ways add no rule: a robot planned later must
-/// leave its start before an earlier one drives through it.
+/// Otherwise robots standing on others' ways add no rule: a robot planned
+/// later must leave its start before an earlier one drives through it.
 struct Priorities {
     /// `after[j]`: robots that must come after `j` (hard and learnt).
     after: Vec<Vec<usize>>,
@@ -890,7 +902,7 @@ impl Priorities {
             for (j, b) in alone.iter().enumerate().filter(|&(j, _)| j != i) {
                 if touches(&a.park, &b.enter) {
                     after[j].push(i);
-                } else if touches(&a.park, &b.route) {
+                } else if touches(&a.park, &b.route) || touches(&a.start, &b.exit) || (touches(&b.start, &a.route) && !touches(&b.start, &a.exit)) {
                     soft_after[j].push(i);
                 }
             }

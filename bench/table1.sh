@@ -6,6 +6,9 @@
 #   bash bench/table1.sh                 # all nine cells
 #   bash bench/table1.sh 10:128 20:64    # some of them
 #
+# MIN_POINTS=N sets the fewest points of a non-empty pillar (default: the
+# training default); the weights' names then end in _mN.
+#
 # Every cell gets the same training budget: 2000 local maps (drawn at random
 # from the scenes' tiles), 4 epochs, batch 16, the shipped network shape and
 # data recipe otherwise. 5 m and 10 m maps are cut from the same 42 scenes;
@@ -22,6 +25,7 @@ cd "$(dirname "$0")/.."
 out=${OUT:-/tmp/table1}
 tiles=${TILES:-2000}
 epochs=${EPOCHS:-4}
+min_points=${MIN_POINTS:-}
 mkdir -p "$out"
 # Training and evaluation need no Rerun: leave its ~400 crates out of the build.
 cargo build --release -q -p orchard-server --no-default-features
@@ -30,16 +34,18 @@ cp target/release/orchard "$bin"   # later builds do not touch the running binar
 
 cells=("$@")
 [ ${#cells[@]} -gt 0 ] || cells=(5:64 10:64 20:64 5:128 10:128 20:128 5:256 10:256 20:256)
-[ -f "$out/summary.tsv" ] || printf 'size_m\tcells\ttrain_min\tval_miou\tmiou\tap50\tf1\tstructured\ttrellis\tgreenhouse\tupland\tunstructured\n' > "$out/summary.tsv"
+[ -f "$out/summary.tsv" ] || printf 'size_m\tcells\ttrain_min\tval_miou\tmiou\tap50\tf1\tstructured\ttrellis\tgreenhouse\tupland\tunstructured\tmin_points\n' > "$out/summary.tsv"
 
 for cell in "${cells[@]}"; do
   size=${cell%%:*}; grid=${cell##*:}
   scenes=7; [ "$size" = 20 ] && scenes=19
   name="s${size}_r${grid}"
+  extra=()
+  if [ -n "$min_points" ]; then name="${name}_m$min_points"; extra=(--min-points "$min_points"); fi
   echo "== $size m, $grid cells: training"
   start=$(date +%s)
   "$bin" train --out "$out/$name.bin" --tile-size "$size" --cells "$grid" \
-    --scenes "$scenes" --val-scenes 1 --max-tiles "$tiles" --epochs "$epochs" --minutes 600 \
+    --scenes "$scenes" --val-scenes 1 --max-tiles "$tiles" --epochs "$epochs" --minutes 600 "${extra[@]}" \
     2> "$out/$name.train.log"
   minutes=$(python3 -c "print(round(($(date +%s) - $start) / 60, 1))")
   echo "== $size m, $grid cells: evaluating (trained in $minutes min)"
@@ -52,10 +58,12 @@ for line in open(base + ".eval.txt"):
     if " / 3d-odn" in line and "|" in line:
         name = line.split(" / ")[0].strip()
         rows[name] = line.split("|")[1].split()
-val = json.load(open(base + ".json"))["training"]["best_epoch"]["val_miou"]
+meta = json.load(open(base + ".json"))
+val = meta["training"]["best_epoch"]["val_miou"]
+mp = str(meta["bev"]["min_points"])
 fam = [rows.get(f, ["nan"])[0] for f in ("structured", "trellis", "greenhouse", "upland", "unstructured")]
 a = rows["all families"]
-print("\t".join([size, grid, minutes, f"{val:.3f}", a[0], a[1], a[4], *fam]))
+print("\t".join([size, grid, minutes, f"{val:.3f}", a[0], a[1], a[4], *fam, mp]))
 PY
   tail -1 "$out/summary.tsv"
 done

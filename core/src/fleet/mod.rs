@@ -47,8 +47,7 @@
 //!    after it (in one aisle, the deepest goal is reached first); one
 //!    parking anywhere else on another's way comes after it where the
 //!    rules allow, waiting for it to pass rather than sending it round, and
-//!    so do one standing ahead of another in its start aisle and one whose
-//!    way passes another's start. Ties by longer routes first. Robots not yet planned
+//!    so does one whose way passes another's start. Ties by longer routes first. Robots not yet planned
 //!    hold their starts until they could have left; a robot planned
 //!    earlier may drive through such a start after that, and the later
 //!    robot must then leave in time.
@@ -868,15 +867,15 @@ struct Alone {
 ///   that one could never pass.
 /// - Soft, followed where the hard rules allow: a robot parking anywhere
 ///   else on another's way comes after it, so it waits for the other to
-///   pass instead of sending it round; a robot standing ahead of another in
-///   that one's start aisle comes after it (the one behind is planned
-///   first, and the one ahead must then leave in time rather than stand in
-///   its way); a robot whose way passes another's start, beyond its own
-///   start aisle, comes after that one (which has left by then). On the
-///   fleet bench's 100 robots over four random fleets these took the
-///   makespan from 1.46-1.79 times its bound (one fleet without a plan) to
-///   1.16-1.54 (again one without), with fewer priority orders; the
-///   first rule was once kept to the other's start aisle.
+///   pass instead of sending it round; a robot whose way passes another's
+///   start, beyond its own start aisle, comes after that one (which has
+///   left by then). On the fleet bench's block, four random fleets of 100
+///   differential-drive robots: makespan 1.46-1.79 times its bound with one
+///   fleet left without a plan when the first rule was kept to the other's
+///   start aisle and the second was not there; 1.11-1.47 with every fleet
+///   planned now. Also putting a robot standing ahead of another in its
+///   start aisle after that one planned three of the four, and left one of
+///   four 20-robot Ackermann fleets without a plan.
 /// - Learnt: when a robot finds no plan, it goes before each robot planned
 ///   ahead of it that parks on its way alone; robots with no such blocker
 ///   gain rank instead.
@@ -902,7 +901,7 @@ impl Priorities {
             for (j, b) in alone.iter().enumerate().filter(|&(j, _)| j != i) {
                 if touches(&a.park, &b.enter) {
                     after[j].push(i);
-                } else if touches(&a.park, &b.route) || touches(&a.start, &b.exit) || (touches(&b.start, &a.route) && !touches(&b.start, &a.exit)) {
+                } else if touches(&a.park, &b.route) || (touches(&b.start, &a.route) && !touches(&b.start, &a.exit)) {
                     soft_after[j].push(i);
                 }
             }

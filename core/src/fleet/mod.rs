@@ -869,11 +869,11 @@ struct Alone {
 ///   else on another's way comes after it, so it waits for the other to
 ///   pass instead of sending it round; a robot whose way passes another's
 ///   start, beyond its own start aisle, comes after that one (which has
-///   left by then). On the fleet bench's block, four random fleets of 100
-///   differential-drive robots: makespan 1.46-1.79 times its bound with one
-///   fleet left without a plan when the first rule was kept to the other's
-///   start aisle and the second was not there; 1.11-1.47 with every fleet
-///   planned now. Also putting a robot standing ahead of another in its
+///   left by then). On the fleet bench's block with two-lane headlands,
+///   four random fleets of 100 differential-drive robots: makespan
+///   1.46-1.79 times its bound with one fleet left without a plan when the
+///   first rule was kept to the other's start aisle and the second was not
+///   there; 1.11-1.47 with every fleet planned now. Also putting a robot standing ahead of another in its
 ///   start aisle after that one planned three of the four, and left one of
 ///   four 20-robot Ackermann fleets without a plan.
 /// - Learnt: when a robot finds no plan, it goes before each robot planned

@@ -47,10 +47,10 @@
 //!    after it (in one aisle, the deepest goal is reached first); one
 //!    parking anywhere else on another's way comes after it where the
 //!    rules allow, waiting for it to pass rather than sending it round, and
-//!    so does one whose way passes another's start. Ties by longer routes first. Robots not yet planned
-//!    hold their starts until they could have left; a robot planned
-//!    earlier may drive through such a start after that, and the later
-//!    robot must then leave in time.
+//!    so does one whose way passes another's start. Ties by longer routes
+//!    first. Robots not yet planned hold their starts until they could have
+//!    left; a robot planned earlier may drive through such a start after
+//!    that, and the later robot must then leave in time.
 //! 5. Repair: a robot that finds no plan is planned again with the robots
 //!    that park on its way taken out of the table, and those are planned
 //!    again after it. Every plan in the table stays clear of the others
@@ -873,9 +873,10 @@ struct Alone {
 ///   four random fleets of 100 differential-drive robots: makespan
 ///   1.46-1.79 times its bound with one fleet left without a plan when the
 ///   first rule was kept to the other's start aisle and the second was not
-///   there; 1.11-1.47 with every fleet planned now. Also putting a robot standing ahead of another in its
-///   start aisle after that one planned three of the four, and left one of
-///   four 20-robot Ackermann fleets without a plan.
+///   there; 1.11-1.47 with every fleet planned now. Also putting a robot
+///   standing ahead of another in its start aisle after that one planned
+///   three of the four, and left one of four 20-robot Ackermann fleets
+///   without a plan.
 /// - Learnt: when a robot finds no plan, it goes before each robot planned
 ///   ahead of it that parks on its way alone; robots with no such blocker
 ///   gain rank instead.

@@ -281,23 +281,6 @@ impl<'a> Builder<'a> {
             _ => None,
         };
         let stretches: [Vec<(usize, usize, Option<([f32; 2], [f32; 2])>)>; 2] = [0, 1].map(|e| links[e].iter().map(|&(k, j)| (k, j, two_lane(k, j, e))).collect());
-        // Outer points that no two-lane stretch uses get no nodes.
-        let mut used = vec![[false; 2]; n_corr];
-        for (e, st) in stretches.iter().enumerate() {
-            for &(k, j, two) in st {
-                if two.is_some() {
-                    used[k][e] = true;
-                    used[j][e] = true;
-                }
-            }
-        }
-        for (o, u) in outer.iter_mut().zip(&used) {
-            for e in 0..2 {
-                if !u[e] {
-                    o[e] = None;
-                }
-            }
-        }
         // Nodes at each turn-around point, arrivals and departures by heading,
         // keyed by (corridor, end, lane: 0 the inner point, 1 the outer).
         let mut arrivals: HashMap<(usize, usize, usize), Vec<u32>> = HashMap::new();
@@ -331,7 +314,8 @@ impl<'a> Builder<'a> {
             let out = self.rows.corridors[k].ends[e].outward;
             h.sin() * out.cos() - h.cos() * out.sin() > 0.0
         };
-        // Whether the outer lane leaves from, and arrives at, each outer point.
+        // Whether the outer lane leaves from, and arrives at, each outer point
+        // (an outer point no two-lane stretch uses gets no nodes).
         let mut lane_leaves = vec![[false; 2]; n_corr];
         let mut lane_arrives = vec![[false; 2]; n_corr];
         for (e, st) in stretches.iter().enumerate() {

@@ -30,13 +30,15 @@
 //!    are joined by pivot edges: the only place the vehicle turns on the spot.
 //!    Headland segments join each turn-around point to the next one along
 //!    the headland that a clear segment reaches (skipping corridor ends
-//!    without one or a blocked stretch). With `headland_lanes` 2, where
-//!    every turn-around point of a headland lies straight out of its
-//!    corridor and a second one fits twice the pivot radius plus
-//!    [`HEADLAND_LANE_GAP_M`] further out, the headland gets two one-way
-//!    lanes, the outer one for the direction that has the outside on its
-//!    right; the two points of a corridor end are joined both ways, so a
-//!    robot turns into either lane and back. Robots travelling opposite
+//!    without one or a blocked stretch). With `headland_lanes` 2, a
+//!    stretch between two turn-around points that lie straight out of
+//!    their corridors, where a second point fits beyond each (twice the
+//!    pivot radius plus [`HEADLAND_LANE_GAP_M`] across the headland) and
+//!    the stretch between those is clear, gets two one-way lanes, the outer
+//!    one for the direction that has the outside on its right; the two
+//!    points of a corridor end are joined where the outer lane leaves or
+//!    arrives, so a robot turns into either lane and back. Other stretches
+//!    keep one lane both ways. Robots travelling opposite
 //!    ways along a headland then pass each other instead of one waiting
 //!    until the other has cleared the whole stretch (what a fleet plan on
 //!    a one-lane headland must do).

@@ -557,49 +557,48 @@ impl FleetPlanner {
     /// As [`FleetPlanner::plan`], for bad requests and unreachable goals.
     pub fn independent(&self, router: &Router, req: &FleetRequest) -> Result<Vec<RobotPlan>, FleetError> {
         let legs = self.prepare(router, req)?;
-        let ctxs = self.contexts(router, req, &legs)?;
-        Ok(self.alone(router, req, &ctxs)?.into_iter().map(|a| a.plan).collect())
+        Ok(self.contexts_alone(router, req, &legs)?.1.into_iter().map(|a| a.plan).collect())
     }
 
-    /// Every robot's leg contexts (joins, heuristics), or what is wrong with
-    /// the robots that have none.
-    fn contexts(&self, router: &Router, req: &FleetRequest, legs: &[Vec<Leg>]) -> Result<Vec<Vec<Ctx>>, FleetError> {
+    /// Per robot, the contexts of its legs and its plan alone on an empty
+    /// table, with the cells that plan touches. Robots are independent
+    /// here, so they run in parallel (feature `parallel`).
+    fn contexts_alone(&self, router: &Router, req: &FleetRequest, legs: &[Vec<Leg>]) -> Result<(Vec<Vec<Ctx>>, Vec<Alone>), FleetError> {
         let table = Table::new(&self.grid);
-        let mut issues = Vec::new();
-        let mut out = Vec::with_capacity(req.robots.len());
-        for (i, r) in req.robots.iter().enumerate() {
+        let one = |(i, r): (usize, &RobotSpec)| -> Result<(Vec<Ctx>, Result<Alone, String>), String> {
             #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
             let me = i as u32;
-            match Searcher::new(self, router, &table, me, r).contexts(&legs[i]) {
-                Ok(c) => out.push(c),
-                Err(reason) => issues.push(RobotIssue { robot: r.id.clone(), reason }),
-            }
+            let mut searcher = Searcher::new(self, router, &table, me, r);
+            let ctxs = searcher.contexts(&legs[i])?;
+            let alone = searcher.plan(&ctxs).map(|p| {
+                let (route, (exit, enter), park) = (p.cells(self), p.fixed_cells(self, router), p.parked_cells().to_vec());
+                let mut start = self.grid.disc_cells([r.start.x, r.start.y]);
+                start.sort_unstable();
+                let mut plan = p.into_plan(r, 0.0);
+                plan.independent_s = plan.total_time_s;
+                Alone { plan, route, exit, enter, park, start }
+            });
+            Ok((ctxs, alone))
+        };
+        #[cfg(feature = "parallel")]
+        let results: Vec<_> = {
+            use rayon::prelude::*;
+            req.robots.par_iter().enumerate().map(one).collect()
+        };
+        #[cfg(not(feature = "parallel"))]
+        let results: Vec<_> = req.robots.iter().enumerate().map(one).collect();
+        // Robots without contexts (no connection, unreachable goals) are
+        // reported first; then robots no search could plan alone.
+        let issue = |r: &RobotSpec, reason: &String| RobotIssue { robot: r.id.clone(), reason: reason.clone() };
+        let bad: Vec<RobotIssue> = results.iter().zip(&req.robots).filter_map(|(x, r)| x.as_ref().err().map(|e| issue(r, e))).collect();
+        if !bad.is_empty() {
+            return Err(FleetError::Robots(bad));
         }
-        if issues.is_empty() { Ok(out) } else { Err(FleetError::Robots(issues)) }
-    }
-
-    /// Every robot planned alone on an empty table, with the cells its
-    /// plan touches.
-    fn alone(&self, router: &Router, req: &FleetRequest, ctxs: &[Vec<Ctx>]) -> Result<Vec<Alone>, FleetError> {
-        let table = Table::new(&self.grid);
-        let mut issues = Vec::new();
-        let mut out = Vec::new();
-        for (i, r) in req.robots.iter().enumerate() {
-            #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
-            let me = i as u32;
-            match Searcher::new(self, router, &table, me, r).plan(&ctxs[i]) {
-                Ok(p) => {
-                    let (route, (exit, enter), park) = (p.cells(self), p.fixed_cells(self, router), p.parked_cells().to_vec());
-                    let mut start = self.grid.disc_cells([r.start.x, r.start.y]);
-                    start.sort_unstable();
-                    let mut plan = p.into_plan(r, 0.0);
-                    plan.independent_s = plan.total_time_s;
-                    out.push(Alone { plan, route, exit, enter, park, start });
-                }
-                Err(reason) => issues.push(RobotIssue { robot: r.id.clone(), reason }),
-            }
+        let bad: Vec<RobotIssue> = results.iter().zip(&req.robots).filter_map(|(x, r)| x.as_ref().ok()?.1.as_ref().err().map(|e| issue(r, e))).collect();
+        if !bad.is_empty() {
+            return Err(FleetError::Robots(bad));
         }
-        if issues.is_empty() { Ok(out) } else { Err(FleetError::Robots(issues)) }
+        Ok(results.into_iter().filter_map(|x| x.ok().and_then(|(c, a)| Some((c, a.ok()?)))).unzip())
     }
 
     /// Plans the fleet.
@@ -618,8 +617,7 @@ impl FleetPlanner {
         let began = std::time::Instant::now();
         let out_of_time = || began.elapsed().as_secs_f64() > self.params.time_budget_s;
         let legs = self.prepare(router, req)?;
-        let ctxs = self.contexts(router, req, &legs)?;
-        let alone = self.alone(router, req, &ctxs)?;
+        let (ctxs, alone) = self.contexts_alone(router, req, &legs)?;
         let n = req.robots.len();
         if req.moving.len() > MAX_ROBOTS {
             return Err(FleetError::Invalid(format!("{} moving robots; at most {MAX_ROBOTS}", req.moving.len())));
@@ -643,6 +641,8 @@ impl FleetPlanner {
                 base.reserve(c, 0.0, until, me);
             }
         }
+        // Cells the plans will hold, about: each robot's route alone.
+        let room = alone.iter().map(|a| a.route.len()).sum();
         let mut prio = Priorities::new(&alone);
         let mut order = prio.order();
         let mut tried: HashSet<Vec<usize>> = HashSet::new();
@@ -654,6 +654,7 @@ impl FleetPlanner {
             attempts += 1;
             tried.insert(order.clone());
             let mut table = base.clone();
+            table.make_room(room);
             let (mut kept, keep) = match prev.take() {
                 Some((o, f)) => {
                     let keep = o.iter().zip(&order).take_while(|&(a, b)| a == b && f[*a].is_some()).count();

@@ -5,7 +5,7 @@
 use std::cell::RefCell;
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
-use std::rc::Rc;
+use std::sync::Arc;
 
 use crate::graph::{Piece, Pose};
 use crate::route::{End, Join, Router, JOIN_RADIUS_M};
@@ -108,7 +108,7 @@ pub(super) struct Ctx {
     direct: Option<(Vec<Piece>, Sweep)>,
     h: Vec<f64>,
     last: bool,
-    macros: RefCell<HashMap<u32, Rc<[Macro]>>>,
+    macros: RefCell<HashMap<u32, Arc<[Macro]>>>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -433,9 +433,9 @@ impl<'a> Searcher<'a> {
     /// The macros leaving `place`: depth-first through places where the
     /// robot may not stop, to the next wait place or the goal. Found once
     /// per leg and place.
-    fn macros(&self, ctx: &Ctx, place: u32) -> Rc<[Macro]> {
+    fn macros(&self, ctx: &Ctx, place: u32) -> Arc<[Macro]> {
         if let Some(m) = ctx.macros.borrow().get(&place) {
-            return Rc::clone(m);
+            return Arc::clone(m);
         }
         let mut found: Vec<Macro> = Vec::new();
         let mut path: Vec<Motion> = Vec::new();
@@ -476,8 +476,8 @@ impl<'a> Searcher<'a> {
             outs[depth + 1] = next;
             stack.push((x, 0));
         }
-        let found: Rc<[Macro]> = found.into();
-        ctx.macros.borrow_mut().insert(place, Rc::clone(&found));
+        let found: Arc<[Macro]> = found.into();
+        ctx.macros.borrow_mut().insert(place, Arc::clone(&found));
         found
     }
 
@@ -502,7 +502,7 @@ impl<'a> Searcher<'a> {
             return Err("another robot holds the start at that time".to_owned());
         };
         let mut states: Vec<State> = Vec::new();
-        let mut macros: Vec<(Rc<[Macro]>, usize)> = Vec::new();
+        let mut macros: Vec<(Arc<[Macro]>, usize)> = Vec::new();
         let mut best: HashMap<(u32, u32), f64> = HashMap::new();
         let mut open: BinaryHeap<Reverse<(i64, u32)>> = BinaryHeap::new();
         #[expect(clippy::cast_possible_truncation, reason = "bounded by max_states")]
@@ -535,7 +535,7 @@ impl<'a> Searcher<'a> {
                     if let Some(td) = self.earliest(ctx, mac, Some(stay), s.g, latest) {
                         #[expect(clippy::cast_possible_truncation, reason = "bounded by max_states")]
                         let mac_id = macros.len() as u32;
-                        macros.push((Rc::clone(&macs), k));
+                        macros.push((Arc::clone(&macs), k));
                         push(&mut states, &mut open, State { place: dest, iv: u32::MAX, g: td + dur, parent: si, depart: td, mac: mac_id, terminal: true }, 0.0);
                     }
                     continue;
@@ -552,7 +552,7 @@ impl<'a> Searcher<'a> {
                         best.insert(key, arrive);
                         #[expect(clippy::cast_possible_truncation, reason = "bounded by max_states")]
                         let mac_id = macros.len() as u32;
-                        macros.push((Rc::clone(&macs), k));
+                        macros.push((Arc::clone(&macs), k));
                         let h = self.h_of(ctx, dest);
                         push(&mut states, &mut open, State { place: dest, iv: key.1, g: arrive, parent: si, depart: td, mac: mac_id, terminal: false }, h);
                     }
@@ -570,7 +570,7 @@ impl<'a> Searcher<'a> {
     }
 
     /// Turns the state chain ending at `goal` into events.
-    fn events(&self, ctx: &Ctx, states: &[State], macros: &[(Rc<[Macro]>, usize)], goal: u32, since: f64, t: f64) -> (Vec<Event>, f64, Pose) {
+    fn events(&self, ctx: &Ctx, states: &[State], macros: &[(Arc<[Macro]>, usize)], goal: u32, since: f64, t: f64) -> (Vec<Event>, f64, Pose) {
         let mut chain = Vec::new();
         let mut i = goal;
         while i != u32::MAX {
@@ -629,8 +629,7 @@ impl Found {
                 Event::Move { .. } => Self::swept(ev, planner, &mut v),
             }
         }
-        v.sort_unstable();
-        v.dedup();
+        planner.grid.sort_cells(&mut v);
         v
     }
 
@@ -667,8 +666,7 @@ impl Found {
             }
         }
         for v in [&mut exit, &mut enter] {
-            v.sort_unstable();
-            v.dedup();
+            planner.grid.sort_cells(v);
         }
         (exit, enter)
     }
@@ -696,9 +694,7 @@ impl Found {
                         SweepRef::Edge(e) => &planner.edge_sweeps[*e as usize],
                         SweepRef::Owned(s) => s,
                     };
-                    for (c, a, b) in sw.offsets(*speed) {
-                        table.reserve(c, depart + a, depart + b, me);
-                    }
+                    table.reserve_sweep(sw, *depart, *speed, me);
                 }
             }
         }

@@ -7,6 +7,7 @@
 //! Cells deep inside a tree row are dropped: nobody drives there, and two
 //! robots on either side of a row are not in each other's way.
 
+use smallvec::SmallVec;
 use crate::graph::{dubins::wrap, EdgeClass, NavGraph, Piece, Pose};
 use crate::rows::seg_dist;
 
@@ -72,6 +73,30 @@ impl CellGrid {
 
     pub(super) fn len(&self) -> usize {
         self.dims[0] * self.dims[1]
+    }
+
+    /// `cells` (of this grid) sorted, without repeats, in place. A robot's
+    /// plan lists tens of thousands of cells, most of them several times;
+    /// one pass over a bitmap of the grid costs less than sorting them.
+    pub(super) fn sort_cells(&self, cells: &mut Vec<u32>) {
+        if cells.len() < 4096 {
+            cells.sort_unstable();
+            cells.dedup();
+            return;
+        }
+        let mut bits = vec![0u64; self.len().div_ceil(64)];
+        for &c in cells.iter() {
+            bits[c as usize / 64] |= 1 << (c % 64);
+        }
+        cells.clear();
+        for (w, &word) in bits.iter().enumerate() {
+            let mut word = word;
+            while word != 0 {
+                #[expect(clippy::cast_possible_truncation, reason = "cell indices fit u32")]
+                cells.push((w * 64) as u32 + word.trailing_zeros());
+                word &= word - 1;
+            }
+        }
     }
 
     /// The block of cell `c` (see [`Table::block_held`]).
@@ -246,14 +271,6 @@ impl Sweep {
     pub(super) fn duration(&self, v: f32) -> f64 {
         f64::from(self.length_m / v + self.pivot_s)
     }
-
-    /// Offsets `(cell, enter, leave)` from the start of the motion at speed `v`.
-    pub(super) fn offsets(&self, v: f32) -> impl Iterator<Item = (u32, f64, f64)> + '_ {
-        self.spans.iter().map(move |sp| {
-            let (a, b) = self.times(sp, v);
-            (sp.cell, a, b)
-        })
-    }
 }
 
 /// Whether an edge class is a turn (held whole).
@@ -279,7 +296,10 @@ pub(super) struct Hold {
 /// search), and those held for ever (robots parked).
 #[derive(Debug, Clone, Default)]
 struct CellHolds {
-    finite: Vec<Hold>,
+    /// Inline up to two: a table holds hundreds of thousands of cells, most
+    /// of them by one or two robots, and one allocation per cell cost more
+    /// than the rest of reserving and dropping the table.
+    finite: SmallVec<[Hold; 2]>,
     longest: f64,
     /// Latest end of the finite holds.
     end: f64,
@@ -316,6 +336,12 @@ impl Table {
     pub(super) fn new(grid: &CellGrid) -> Self {
         let blocks = grid.dims[0].div_ceil(BLOCK) * grid.dims[1].div_ceil(BLOCK);
         Self { slot: vec![0; grid.len()], lists: vec![CellHolds::default()], block_holds: vec![0; blocks], block_busy: vec![0; blocks], busy_lists: vec![Vec::new()], width: grid.dims[0] }
+    }
+
+    /// Makes room for `cells` more held cells, so that filling the table
+    /// does not move its hold lists again and again.
+    pub(super) fn make_room(&mut self, cells: usize) {
+        self.lists.reserve(cells);
     }
 
     /// Whether some cell of block `b` may be held at a time in `(lo, hi)`.
@@ -355,6 +381,27 @@ impl Table {
     pub(super) fn reserve(&mut self, cell: u32, t0: f64, t1: f64, robot: u32) {
         let block = block_index(cell, self.width);
         self.mark_busy(block, t0, t1);
+        self.hold(cell, block, t0, t1, robot);
+    }
+
+    /// Reserves the cells `sweep` sweeps when driven from `depart` at
+    /// speed `v`: each block's busy times are marked once, with the
+    /// window of the sweep's run of cells in it (a bound on theirs).
+    pub(super) fn reserve_sweep(&mut self, sweep: &Sweep, depart: f64, v: f32, robot: u32) {
+        let mut from = 0;
+        for g in &sweep.groups {
+            let (a, b) = sweep.window(g, v);
+            self.mark_busy(g.block, depart + a, depart + b);
+            for sp in &sweep.spans[from..g.end as usize] {
+                let (a, b) = sweep.times(sp, v);
+                self.hold(sp.cell, g.block, depart + a, depart + b, robot);
+            }
+            from = g.end as usize;
+        }
+    }
+
+    /// Adds a hold on `cell` (in `block`) without marking the block busy.
+    fn hold(&mut self, cell: u32, block: u32, t0: f64, t1: f64, robot: u32) {
         let slot = &mut self.slot[cell as usize];
         if *slot == 0 {
             #[expect(clippy::cast_possible_truncation, reason = "at most one list per cell, and grids are capped at 8192 x 8192")]

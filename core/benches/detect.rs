@@ -8,6 +8,9 @@
 //!   a simulated structured orchard; prediction on one thread. The network's
 //!   weights do not change its speed, so each cell of the table runs a freshly
 //!   initialised network of the shipped shape at that grid size.
+//! - `depth/{blocks}/predict`: the backbone's depth at 10 m / 128 cells
+//!   (basic blocks per stage C3, C4, C5: 1-1-1, the shipped 2-2-2 of the
+//!   ResNet-18 class, and 3-4-6 of the ResNet-34 class), one thread.
 //! - `detect/1ha`: the shipped detector on a 100 m x 100 m simulated orchard
 //!   (encoding, network on both cores, decoding and suppression across tiles).
 //!
@@ -25,7 +28,11 @@ use orchard_core::synth::{generate_scene, scan, Family, LidarParams, SceneParams
 use orchard_core::PointCloud;
 
 fn detector(size_m: f32, cells: usize) -> OdnDetector {
-    let config = OdnConfig { cells, ..OdnConfig::default() };
+    detector_with(size_m, OdnConfig { cells, ..OdnConfig::default() })
+}
+
+fn detector_with(size_m: f32, config: OdnConfig) -> OdnDetector {
+    let cells = config.cells;
     let bev = BevParams { tile_size_m: size_m, stride_m: size_m * 0.8, cells, ..BevParams::default() };
     let model = Odn::new(&config, &burn::tensor::Device::flex());
     let header = WeightsHeader { format: WEIGHTS_FORMAT.into(), config, bev, threshold: 0.3, nms_iou: 0.3, training: serde_json::Value::Null };
@@ -71,6 +78,25 @@ fn table1(c: &mut Criterion) {
     group.finish();
 }
 
+fn depth(c: &mut Criterion) {
+    let scene = generate_scene(&SceneParams { size_m: [40.0, 40.0], ..SceneParams::new(Family::Structured, 1) }).expect("scene");
+    let cloud = scan(&scene, &LidarParams::default()).expect("scan").cloud;
+    let terrain = classify_ground(&cloud, &CsfParams::default()).expect("ground").terrain;
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+    let mut group = c.benchmark_group("depth");
+    group.sample_size(10);
+    for blocks in [[1, 1, 1], [2, 2, 2], [3, 4, 6]] {
+        let det = detector_with(10.0, OdnConfig { blocks, ..OdnConfig::default() });
+        let params = det.header().bev;
+        let tile = tiles(&cloud, &params).expect("tiles")[0];
+        let grid = encode_tile(&cloud, Some(&terrain), &tile, &params).expect("encodes");
+        group.bench_function(format!("{}-{}-{}/predict", blocks[0], blocks[1], blocks[2]), |b| {
+            b.iter(|| one.install(|| black_box(det.predict(&[black_box(grid.data())]))));
+        });
+    }
+    group.finish();
+}
+
 fn hectare(c: &mut Criterion) {
     let Ok(det) = OdnDetector::shipped() else {
         eprintln!("detect/1ha skipped: no shipped weights (run `orchard train`)");
@@ -87,5 +113,5 @@ fn hectare(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, table1, hectare);
+criterion_group!(benches, table1, depth, hectare);
 criterion_main!(benches);

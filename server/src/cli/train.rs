@@ -71,11 +71,11 @@ pub(crate) struct TrainArgs {
     #[arg(long, default_value_t = TrainParams::default().max_minutes)]
     minutes: f64,
     /// Basic blocks in stages C3, C4, C5 (e.g. 2,2,2 for the ResNet-18 class).
-    #[arg(long, value_delimiter = ',', num_args = 3)]
-    blocks: Option<Vec<usize>>,
-    /// Channels of stages C3, C4, C5.
-    #[arg(long, value_delimiter = ',', num_args = 3)]
-    widths: Option<Vec<usize>>,
+    #[arg(long, value_parser = parse_three)]
+    blocks: Option<[usize; 3]>,
+    /// Channels of stages C3, C4, C5 (e.g. 32,64,128).
+    #[arg(long, value_parser = parse_three)]
+    widths: Option<[usize; 3]>,
     /// PANet channels.
     #[arg(long)]
     neck: Option<usize>,
@@ -105,11 +105,11 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<()> {
     p.bev.cells = args.cells;
     p.config.cells = args.cells;
     p.bev.min_points = args.min_points;
-    if let Some(b) = &args.blocks {
-        p.config.blocks = [b[0], b[1], b[2]];
+    if let Some(b) = args.blocks {
+        p.config.blocks = b;
     }
-    if let Some(w) = &args.widths {
-        p.config.widths = [w[0], w[1], w[2]];
+    if let Some(w) = args.widths {
+        p.config.widths = w;
     }
     if let Some(n) = args.neck {
         p.config.neck = n;
@@ -159,6 +159,12 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Three comma-separated counts, one per stage: `2,2,2`.
+fn parse_three(s: &str) -> Result<[usize; 3], String> {
+    let v: Vec<usize> = s.split(',').map(|x| x.trim().parse::<usize>().map_err(|e| format!("`{x}` is not a count: {e}"))).collect::<Result<_, _>>()?;
+    <[usize; 3]>::try_from(v).map_err(|v| format!("expected three counts (stages C3, C4, C5), e.g. 2,2,2; got {}", v.len()))
+}
+
 fn family_list(f: &[Family]) -> String {
     f.iter().map(|f| f.name()).collect::<Vec<_>>().join(", ")
 }
@@ -166,4 +172,27 @@ fn family_list(f: &[Family]) -> String {
 fn progress_bar(done: usize, total: usize, width: usize) -> String {
     let filled = (done * width).checked_div(total).unwrap_or(width).min(width);
     format!("{}{}", "#".repeat(filled), "-".repeat(width - filled))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser as _;
+
+    #[derive(Debug, clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: TrainArgs,
+    }
+
+    #[test]
+    fn stage_lists_take_three_comma_separated_counts() {
+        let parse = |extra: &[&str]| Cli::try_parse_from(["train"].iter().chain(extra)).map(|c| (c.args.blocks, c.args.widths));
+        assert_eq!(parse(&[]).ok(), Some((None, None)));
+        assert_eq!(parse(&["--blocks", "3,4,6", "--widths", "16,32,64"]).ok(), Some((Some([3, 4, 6]), Some([16, 32, 64]))));
+        let err = parse(&["--blocks", "2,2"]).expect_err("two stages").to_string();
+        assert!(err.contains("expected three counts"), "{err}");
+        assert!(parse(&["--blocks", "2,x,2"]).is_err());
+        assert!(parse(&["--blocks", "2", "2", "2"]).is_err());
+    }
 }

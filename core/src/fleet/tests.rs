@@ -219,3 +219,25 @@ fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
     let alone = planner.independent(&router, &req).expect("independent");
     assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "independent routes of 100 robots should conflict");
 }
+
+#[test]
+fn cell_lists_sort_the_same_through_the_bitmap() {
+    use rand::{RngExt as _, SeedableRng as _};
+    let router = block(4, 10, VehicleProfile::differential_drive());
+    let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+    let n = u32::try_from(planner.grid.len()).expect("small grid");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    // Below and above the size where the bitmap takes over, with repeats
+    // and the grid's first and last cells.
+    for len in [0, 10, 4095, 4096, 20_000] {
+        let mut cells: Vec<u32> = (0..len).map(|_| rng.random_range(0..n)).collect();
+        if len > 0 {
+            cells.extend([0, n - 1, cells[0]]);
+        }
+        let mut want = cells.clone();
+        want.sort_unstable();
+        want.dedup();
+        planner.grid.sort_cells(&mut cells);
+        assert_eq!(cells, want, "{len} cells");
+    }
+}

@@ -44,7 +44,9 @@ pub const DEFAULT_TILE_STRIDE_M: f32 = 8.0;
 /// Default grid cells per side (the paper's 128).
 pub const DEFAULT_GRID_CELLS: usize = 128;
 /// Default fewest points for a non-empty pillar: 3, the fewest that give a
-/// covariance. Provisional: the detector's training chooses it by measurement.
+/// covariance. Measured against 1 and 8 on a short training budget (README,
+/// perception section): 8 loses sparse maps, 1 holds them better than 3 at
+/// the same full-density accuracy; the shipped weights are trained with 3.
 pub const DEFAULT_MIN_POINTS: u32 = 3;
 /// Point count at which the density channel reaches 1.
 pub const DENSITY_SATURATION: f32 = 256.0;

@@ -23,7 +23,7 @@ use orchard_core::bev::{encode_tile, tiles, BevParams};
 use orchard_core::detect::net::Odn;
 use orchard_core::detect::odn::{WeightsHeader, WEIGHTS_FORMAT};
 use orchard_core::detect::{OdnConfig, OdnDetector, TreeDetector};
-use orchard_core::ground::{classify_ground, CsfParams};
+use orchard_core::ground::{classify_ground, CsfParams, TerrainModel};
 use orchard_core::synth::{generate_scene, scan, Family, LidarParams, SceneParams};
 use orchard_core::PointCloud;
 
@@ -39,11 +39,18 @@ fn detector_with(size_m: f32, config: OdnConfig) -> OdnDetector {
     OdnDetector::from_model(&model, header).expect("valid shape")
 }
 
-fn table1(c: &mut Criterion) {
+/// A 40 m structured orchard scanned, its terrain, and a one-thread pool
+/// for prediction.
+fn small_orchard() -> (PointCloud, TerrainModel, rayon::ThreadPool) {
     let scene = generate_scene(&SceneParams { size_m: [40.0, 40.0], ..SceneParams::new(Family::Structured, 1) }).expect("scene");
     let cloud = scan(&scene, &LidarParams::default()).expect("scan").cloud;
     let terrain = classify_ground(&cloud, &CsfParams::default()).expect("ground").terrain;
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+    (cloud, terrain, one)
+}
+
+fn table1(c: &mut Criterion) {
+    let (cloud, terrain, one) = small_orchard();
     let mut group = c.benchmark_group("table1");
     group.sample_size(10);
     for size in [5.0_f32, 10.0, 20.0] {
@@ -79,10 +86,7 @@ fn table1(c: &mut Criterion) {
 }
 
 fn depth(c: &mut Criterion) {
-    let scene = generate_scene(&SceneParams { size_m: [40.0, 40.0], ..SceneParams::new(Family::Structured, 1) }).expect("scene");
-    let cloud = scan(&scene, &LidarParams::default()).expect("scan").cloud;
-    let terrain = classify_ground(&cloud, &CsfParams::default()).expect("ground").terrain;
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+    let (cloud, terrain, one) = small_orchard();
     let mut group = c.benchmark_group("depth");
     group.sample_size(10);
     for blocks in [[1, 1, 1], [2, 2, 2], [3, 4, 6]] {

@@ -63,6 +63,10 @@ pub fn build(rows: &RowMap, trees: &[RowTree], grid: Option<&Occupancy>, origin:
     Ok(b.finish())
 }
 
+/// A headland stretch between the turn-around points of corridors `k` and
+/// `j`, and its outer lane's two ends where it has a lane each way.
+type Stretch = (usize, usize, Option<([f32; 2], [f32; 2])>);
+
 /// Where a lane meets the headland: its end node and the end's pose outward.
 #[derive(Debug, Clone)]
 struct LaneEnd {
@@ -280,7 +284,9 @@ impl<'a> Builder<'a> {
             (Some(a), Some(b)) => self.pieces_clear(&[Piece::Line { from: a, to: b }], hw).then_some((a, b)),
             _ => None,
         };
-        let stretches: [Vec<(usize, usize, Option<([f32; 2], [f32; 2])>)>; 2] = [0, 1].map(|e| links[e].iter().map(|&(k, j)| (k, j, two_lane(k, j, e))).collect());
+        // Per headland end, the stretches between neighbouring turn-around
+        // points, each with its outer lane's ends where it has two lanes.
+        let stretches: [Vec<Stretch>; 2] = [0, 1].map(|e| links[e].iter().map(|&(k, j)| (k, j, two_lane(k, j, e))).collect());
         // Nodes at each turn-around point, arrivals and departures by heading,
         // keyed by (corridor, end, lane: 0 the inner point, 1 the outer).
         let mut arrivals: HashMap<(usize, usize, usize), Vec<u32>> = HashMap::new();

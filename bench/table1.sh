@@ -68,7 +68,7 @@ for line in open(base + ".eval.txt"):
 meta = json.load(open(base + ".json"))
 val = meta["training"]["best_epoch"]["val_miou"]
 mp = str(meta["bev"]["min_points"])
-blocks = "-".join(str(b) for b in meta["config"]["blocks"]) if "config" in meta else "?"
+blocks = "-".join(str(b) for b in meta["config"]["blocks"])
 fam = [rows.get(f, ["nan"])[0] for f in ("structured", "trellis", "greenhouse", "upland", "unstructured")]
 a = rows["all families"]
 print("\t".join([size, grid, minutes, f"{val:.3f}", a[0], a[1], a[4], *fam, mp, blocks]))

@@ -52,8 +52,12 @@
 //!    left; a robot planned earlier may drive through such a start after
 //!    that, and the later robot must then leave in time.
 //! 5. Repair: a robot that finds no plan is planned again with the robots
-//!    that park on its way taken out of the table, and those are planned
-//!    again after it. Every plan in the table stays clear of the others
+//!    that park on its way taken out of the table, and with the robot that
+//!    first drives through its start (on a second repair of the same robot,
+//!    every robot that does), and those are planned again after it. The
+//!    second kind is the robot queued in its start aisle behind another
+//!    that waits outside the aisle's exit: it cannot leave before an
+//!    earlier robot drives through its start, until that one yields. Every plan in the table stays clear of the others
 //!    throughout, since taking plans out only frees space; a repair that
 //!    fails puts the plans back. Robots still without a plan then go before
 //!    the robots that blocked them (a rule learnt for the next order), and
@@ -710,6 +714,9 @@ impl FleetPlanner {
 
     /// Repairs after a pass: each robot that found no plan is planned with
     /// the robots that park on its way alone taken out of the table, and
+    /// the robots that drive through its start (the first to do so on the
+    /// first repair, all of them on later ones: taking all at once
+    /// replans many robots, and the first alone is usually enough), and
     /// those are planned again after it (in their order). Every plan in the
     /// table stays clear of every other throughout: taking a plan out only
     /// frees space, and each search respects everything in the table. A
@@ -741,7 +748,15 @@ impl FleetPlanner {
         };
         while let Some((j, reason)) = queue.pop_front() {
             tries[j] += 1;
-            let blockers: Vec<usize> = planned.iter().copied().filter(|&i| found[i].as_ref().is_some_and(|f| touches(f.parked_cells(), &alone[j].route))).collect();
+            let mut blockers: Vec<usize> = planned.iter().copied().filter(|&i| found[i].as_ref().is_some_and(|f| touches(f.parked_cells(), &alone[j].route))).collect();
+            let mut passers: Vec<(f64, usize)> = planned.iter().filter_map(|&i| Some((found[i].as_ref()?.first_pass(self, &alone[j].start)?, i))).collect();
+            passers.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let take = if tries[j] == 1 { 1 } else { passers.len() };
+            for &(_, i) in passers.iter().take(take) {
+                if !blockers.contains(&i) {
+                    blockers.push(i);
+                }
+            }
             if blockers.is_empty() || tries[j] > MAX_REPAIRS || out_of_time() {
                 left.push((j, reason));
                 continue;

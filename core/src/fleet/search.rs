@@ -671,6 +671,19 @@ impl Found {
         (exit, enter)
     }
 
+    /// When the plan first drives into any of `cells` (sorted): the
+    /// departure of the first move that sweeps one, a bound from below.
+    /// `None` if no move does.
+    pub(super) fn first_pass(&self, planner: &FleetPlanner, cells: &[u32]) -> Option<f64> {
+        let mut v = Vec::new();
+        self.events.iter().find_map(|ev| {
+            let Event::Move { depart, .. } = ev else { return None };
+            v.clear();
+            Self::swept(ev, planner, &mut v);
+            v.iter().any(|c| cells.binary_search(c).is_ok()).then_some(*depart)
+        })
+    }
+
     /// The cells where the robot parks for good (none if it does not).
     pub(super) fn parked_cells(&self) -> &[u32] {
         match self.events.last() {

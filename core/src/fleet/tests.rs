@@ -211,13 +211,22 @@ fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
     // Speed is the bench's business: a generous budget, so a busy test
     // machine cannot fail this test.
     let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 600.0, ..FleetParams::default() }).expect("planner");
-    let req = crate::synth::random_fleet(&router, planner.min_spacing_m() + 0.1, 100, 107);
-    assert_eq!(req.robots.len(), 100);
-    let plan = planner.plan(&router, &req).expect("plan");
-    assert_eq!(plan.plans.len(), 100);
-    assert_clean(&router, &planner, &plan.plans);
-    let alone = planner.independent(&router, &req).expect("independent");
-    assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "independent routes of 100 robots should conflict");
+    // Seed 107 is the bench's fleet. In seed 110 two robots queued behind
+    // others in their start aisles must leave before an earlier robot
+    // drives through their starts; no order found a plan until the repair
+    // took that robot out as well. In both, the first order now succeeds.
+    for seed in [107, 110] {
+        let req = crate::synth::random_fleet(&router, planner.min_spacing_m() + 0.1, 100, seed);
+        assert_eq!(req.robots.len(), 100);
+        let plan = planner.plan(&router, &req).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        assert_eq!(plan.plans.len(), 100);
+        assert_eq!(plan.attempts, 1, "seed {seed}: the first order's repairs should find the plan");
+        assert_clean(&router, &planner, &plan.plans);
+        if seed == 107 {
+            let alone = planner.independent(&router, &req).expect("independent");
+            assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "independent routes of 100 robots should conflict");
+        }
+    }
 }
 
 #[test]

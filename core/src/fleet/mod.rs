@@ -889,10 +889,11 @@ struct Alone {
 ///   four random fleets of 100 differential-drive robots: makespan
 ///   1.46-1.79 times its bound with one fleet left without a plan when the
 ///   first rule was kept to the other's start aisle and the second was not
-///   there; 1.11-1.47 with every fleet planned now. Also putting a robot
-///   standing ahead of another in its start aisle after that one planned
-///   three of the four, and left one of four 20-robot Ackermann fleets
-///   without a plan.
+///   there; 1.11-1.47 with every fleet planned with these rules (measured
+///   before the repair took out robots driving through a start). Also
+///   putting a robot standing ahead of another in its start aisle after
+///   that one planned three of the four, and left one of four 20-robot
+///   Ackermann fleets without a plan.
 /// - Learnt: when a robot finds no plan, it goes before each robot planned
 ///   ahead of it that parks on its way alone; robots with no such blocker
 ///   gain rank instead.

@@ -59,7 +59,8 @@ pub(crate) struct EvalDetectArgs {
     #[arg(long)]
     nms_iou: Option<f32>,
     /// Write the weights with the decoding overrides above into this file
-    /// (tensors unchanged) before evaluating.
+    /// (tensors unchanged) before evaluating, and their header as readable
+    /// JSON beside it (the same name with `.json`), as `orchard train` does.
     #[arg(long)]
     write_weights: Option<PathBuf>,
 }
@@ -160,7 +161,9 @@ fn eval_detect(args: &EvalDetectArgs) -> anyhow::Result<()> {
         let tmp = path.with_extension("tmp");
         std::fs::write(&tmp, odn.to_bytes()?).with_context(|| format!("writing {}", tmp.display()))?;
         std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-        println!("wrote {} (threshold {}, suppression IoU {})", path.display(), odn.header().threshold, odn.header().nms_iou);
+        let json_path = path.with_extension("json");
+        std::fs::write(&json_path, serde_json::to_vec_pretty(odn.header())?).with_context(|| format!("writing {}", json_path.display()))?;
+        println!("wrote {} and {} (threshold {}, suppression IoU {})", path.display(), json_path.display(), odn.header().threshold, odn.header().nms_iou);
     }
     let bev = odn.header().bev;
     println!("detector 3d-odn {} (local map {} m, {} cells, stride {} m); baseline chm-maxima", odn.header().config.name(), bev.tile_size_m, bev.cells, bev.stride_m);

@@ -55,14 +55,14 @@
 //!    that park on its way taken out of the table, and with the robot that
 //!    first drives through its start (on a second repair of the same robot,
 //!    every robot that does), and those are planned again after it. The
-//!    second kind is the robot queued in its start aisle behind another
-//!    that waits outside the aisle's exit: it cannot leave before an
-//!    earlier robot drives through its start, until that one yields. Every plan in the table stays clear of the others
-//!    throughout, since taking plans out only frees space; a repair that
-//!    fails puts the plans back. Robots still without a plan then go before
-//!    the robots that blocked them (a rule learnt for the next order), and
-//!    robots ahead of the first change in the new order keep their plans.
-//!    Up to [`FleetParams::max_attempts`] orders.
+//!    second kind frees a robot queued in its start aisle behind one that
+//!    waits outside the aisle's exit, when an earlier robot drives through
+//!    its start before it can get out. Every plan in the table stays clear
+//!    of the others throughout, since taking plans out only frees space; a
+//!    repair that fails puts the plans back. Robots still without a plan
+//!    then go before the robots that blocked them (a rule learnt for the
+//!    next order), and robots ahead of the first change in the new order
+//!    keep their plans. Up to [`FleetParams::max_attempts`] orders.
 //!
 //! # Notes
 //! Prioritised planning is fast (each robot is one single-agent search) but
@@ -748,6 +748,10 @@ impl FleetPlanner {
         };
         while let Some((j, reason)) = queue.pop_front() {
             tries[j] += 1;
+            if tries[j] > MAX_REPAIRS || out_of_time() {
+                left.push((j, reason));
+                continue;
+            }
             let mut blockers: Vec<usize> = planned.iter().copied().filter(|&i| found[i].as_ref().is_some_and(|f| touches(f.parked_cells(), &alone[j].route))).collect();
             let mut passers: Vec<(f64, usize)> = planned.iter().filter_map(|&i| Some((found[i].as_ref()?.first_pass(self, &alone[j].start)?, i))).collect();
             passers.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -757,7 +761,7 @@ impl FleetPlanner {
                     blockers.push(i);
                 }
             }
-            if blockers.is_empty() || tries[j] > MAX_REPAIRS || out_of_time() {
+            if blockers.is_empty() {
                 left.push((j, reason));
                 continue;
             }

@@ -158,11 +158,7 @@ fn eval_detect(args: &EvalDetectArgs) -> anyhow::Result<()> {
     }
     .with_decoding(args.threshold, args.nms_iou);
     if let Some(path) = &args.write_weights {
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, odn.to_bytes()?).with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-        let json_path = path.with_extension("json");
-        std::fs::write(&json_path, serde_json::to_vec_pretty(odn.header())?).with_context(|| format!("writing {}", json_path.display()))?;
+        let json_path = super::train::write_weights(path, &odn.to_bytes()?, odn.header())?;
         println!("wrote {} and {} (threshold {}, suppression IoU {})", path.display(), json_path.display(), odn.header().threshold, odn.header().nms_iou);
     }
     let bev = odn.header().bev;

@@ -3,12 +3,12 @@
 //! JSON copy of the training record beside them.
 
 use std::io::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context as _;
 use clap::Args;
-use orchard_core::detect::odn::encode_weights;
+use orchard_core::detect::odn::{encode_weights, WeightsHeader};
 use orchard_core::detect::train::{train, TrainEvent, TrainParams};
 use orchard_core::synth::Family;
 
@@ -141,14 +141,7 @@ pub(crate) fn run(args: &TrainArgs) -> anyhow::Result<()> {
         obj.insert("command".into(), serde_json::json!(command.join(" ")));
     }
     let bytes = encode_weights(&model, &header)?;
-    if let Some(dir) = args.out.parent() {
-        std::fs::create_dir_all(dir).ok();
-    }
-    let tmp = args.out.with_extension("bin.tmp");
-    std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, &args.out).with_context(|| format!("renaming to {}", args.out.display()))?;
-    let json_path = args.out.with_extension("json");
-    std::fs::write(&json_path, serde_json::to_vec_pretty(&header)?).with_context(|| format!("writing {}", json_path.display()))?;
+    let json_path = write_weights(&args.out, &bytes, &header)?;
     println!(
         "wrote {} ({:.1} MB) and {} after {:.1} min",
         args.out.display(),
@@ -172,6 +165,22 @@ fn family_list(f: &[Family]) -> String {
 fn progress_bar(done: usize, total: usize, width: usize) -> String {
     let filled = (done * width).checked_div(total).unwrap_or(width).min(width);
     format!("{}{}", "#".repeat(filled), "-".repeat(width - filled))
+}
+
+
+/// Writes encoded weights to `out` (through a temporary file, so a reader
+/// never sees half a file) and their header as readable JSON beside it
+/// (`out` with `.json`); returns the JSON's path.
+pub(super) fn write_weights(out: &Path, bytes: &[u8], header: &WeightsHeader) -> anyhow::Result<PathBuf> {
+    if let Some(dir) = out.parent() {
+        std::fs::create_dir_all(dir).ok();
+    }
+    let tmp = out.with_extension("bin.tmp");
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, out).with_context(|| format!("renaming to {}", out.display()))?;
+    let json_path = out.with_extension("json");
+    std::fs::write(&json_path, serde_json::to_vec_pretty(header)?).with_context(|| format!("writing {}", json_path.display()))?;
+    Ok(json_path)
 }
 
 #[cfg(test)]

@@ -831,7 +831,7 @@ components:
         vehicle: { type: string, enum: [differential_drive, ackermann] }
     FleetPlan:
       type: object
-      required: [map_version, frame, separation_m, makespan_s, sum_of_times_s, total_wait_s, lower_bound_makespan_s, lower_bound_sum_s, makespan_ratio, attempts, order, plans]
+      required: [map_version, frame, separation_m, makespan_s, sum_of_times_s, total_wait_s, lower_bound_makespan_s, lower_bound_sum_s, makespan_ratio, attempts, first_makespan_s, improve_rounds, order, plans]
       properties:
         map_version: { type: integer }
         frame: { type: string }
@@ -843,6 +843,12 @@ components:
         lower_bound_sum_s: { type: number }
         makespan_ratio: { type: number }
         attempts: { type: integer }
+        first_makespan_s:
+          type: number
+          description: Makespan of the first conflict-free plan found, before the rounds that lower it.
+        improve_rounds:
+          type: integer
+          description: Rounds kept that lowered the makespan (the robot arriving last planned again first, with the robots in its way).
         order: { type: array, items: { type: string } }
         plans:
           type: array

@@ -52,10 +52,12 @@ fn bench(c: &mut Criterion) {
             let alone = planner.independent(&router, &req).expect("independent");
             let alone_conflicts = check(router.graph(), &alone, &CheckParams::new(planner.separation_m()));
             eprintln!(
-                "{name} {n} robots: makespan {:.1} s vs bound {:.1} s (ratio {:.3}), sum {:.1} s vs {:.1} s (ratio {:.3}), waits {:.1} s, {} orders; checker: {} conflicts in the plan, {} in independent routes",
+                "{name} {n} robots: makespan {:.1} s vs bound {:.1} s (ratio {:.3}; first plan {:.3}, {} rounds kept), sum {:.1} s vs {:.1} s (ratio {:.3}), waits {:.1} s, {} orders; checker: {} conflicts in the plan, {} in independent routes",
                 plan.makespan_s,
                 plan.lower_bound_makespan_s,
                 plan.makespan_s / plan.lower_bound_makespan_s,
+                plan.first_makespan_s / plan.lower_bound_makespan_s,
+                plan.improve_rounds,
                 plan.sum_of_times_s,
                 plan.lower_bound_sum_s,
                 plan.sum_of_times_s / plan.lower_bound_sum_s,

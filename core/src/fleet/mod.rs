@@ -54,7 +54,8 @@
 //! 5. Repair: a robot that finds no plan is planned again with the robots
 //!    that park on its way taken out of the table, and with the robot that
 //!    first drives through its start (on a second repair of the same robot,
-//!    every robot that does), and those are planned again after it. The
+//!    every robot that does), and those are planned again after it,
+//!    each keeping its old plan if that still fits round the new one. The
 //!    second kind frees a robot queued in its start aisle behind one that
 //!    waits outside the aisle's exit, when an earlier robot drives through
 //!    its start before it can get out. Every plan in the table stays clear
@@ -63,6 +64,15 @@
 //!    then go before the robots that blocked them (a rule learnt for the
 //!    next order), and robots ahead of the first change in the new order
 //!    keep their plans. Up to [`FleetParams::max_attempts`] orders.
+//! 6. Improvement (large-neighbourhood search on the makespan): once every
+//!    robot has a plan, the robot arriving last is planned again first,
+//!    with the robots its plan alone would meet taken out; they are
+//!    planned again after it (old plans kept where they fit, repairs as in
+//!    step 5). A round is kept only if every robot has a plan and the
+//!    makespan fell; the first round that fails ends it, and so does
+//!    [`FleetParams::improve_s`]. Robots planned late in a crowded table
+//!    wait longest, and the last to arrive is often one a repair planned
+//!    again late; planned first, it mostly drives as if alone.
 //!
 //! # Notes
 //! Prioritised planning is fast (each robot is one single-agent search) but
@@ -99,6 +109,14 @@ pub const DEFAULT_MAX_ATTEMPTS: u32 = 8;
 pub const DEFAULT_MAX_STATES: usize = 200_000;
 /// Default most wall-clock time one plan may take, seconds.
 pub const DEFAULT_TIME_BUDGET_S: f64 = 30.0;
+/// Default most time spent lowering the makespan of a plan found, seconds.
+pub const DEFAULT_IMPROVE_S: f64 = 1.0;
+/// Most rounds of makespan improvement.
+const MAX_IMPROVE_ROUNDS: u32 = 64;
+/// Least fall in makespan an improvement round must bring, seconds.
+const IMPROVE_MIN_S: f64 = 0.5;
+/// Improvement stops once the makespan is within this factor of its bound.
+const IMPROVE_NEAR: f64 = 1.02;
 /// Default planning horizon, seconds.
 pub const DEFAULT_HORIZON_S: f64 = 4.0 * 3600.0;
 /// Most robots in one request.
@@ -134,11 +152,24 @@ pub struct FleetParams {
     /// Most wall-clock time planning may take, seconds; checked between
     /// single-robot searches. Default: [`DEFAULT_TIME_BUDGET_S`].
     pub time_budget_s: f64,
+    /// Most wall-clock time spent lowering the makespan once every robot
+    /// has a plan, seconds (rounds start while it lasts; see
+    /// `FleetPlanner::improve`); 0 turns it off. Default:
+    /// [`DEFAULT_IMPROVE_S`].
+    pub improve_s: f64,
 }
 
 impl Default for FleetParams {
     fn default() -> Self {
-        Self { separation_m: None, cell_m: DEFAULT_CELL_M, max_attempts: DEFAULT_MAX_ATTEMPTS, max_states: DEFAULT_MAX_STATES, horizon_s: DEFAULT_HORIZON_S, time_budget_s: DEFAULT_TIME_BUDGET_S }
+        Self {
+            separation_m: None,
+            cell_m: DEFAULT_CELL_M,
+            max_attempts: DEFAULT_MAX_ATTEMPTS,
+            max_states: DEFAULT_MAX_STATES,
+            horizon_s: DEFAULT_HORIZON_S,
+            time_budget_s: DEFAULT_TIME_BUDGET_S,
+            improve_s: DEFAULT_IMPROVE_S,
+        }
     }
 }
 
@@ -259,6 +290,10 @@ pub struct FleetPlan {
     pub attempts: u32,
     /// The priority order that succeeded (robot ids).
     pub order: Vec<String>,
+    /// Makespan of the first complete plan, before improvement, seconds.
+    pub first_makespan_s: f64,
+    /// Improvement rounds kept (each lowered the makespan).
+    pub improve_rounds: u32,
 }
 
 /// A robot and what is wrong with it.
@@ -386,6 +421,9 @@ impl FleetPlanner {
         }
         if !(params.horizon_s.is_finite() && params.horizon_s > 0.0 && params.time_budget_s.is_finite() && params.time_budget_s > 0.0) || params.max_attempts == 0 || params.max_states == 0 {
             return Err(FleetError::Invalid("horizon_s, time_budget_s, max_attempts and max_states must be positive".to_owned()));
+        }
+        if !(params.improve_s.is_finite() && params.improve_s >= 0.0) {
+            return Err(FleetError::Invalid(format!("improve_s is {}, expected 0 or more seconds", params.improve_s)));
         }
         let grid = CellGrid::new(g, params.cell_m, separation);
         let edge_sweeps = g.edges.iter().map(|e| Sweep::of(&grid, &e.geometry, v.pivot_rate_rad_s, space::is_turn(e.class))).collect();
@@ -578,9 +616,10 @@ impl FleetPlanner {
                 let (route, (exit, enter), park) = (p.cells(self), p.fixed_cells(self, router), p.parked_cells().to_vec());
                 let mut start = self.grid.disc_cells([r.start.x, r.start.y]);
                 start.sort_unstable();
+                let found = p.clone();
                 let mut plan = p.into_plan(r, 0.0);
                 plan.independent_s = plan.total_time_s;
-                Alone { plan, route, exit, enter, park, start }
+                Alone { plan, found, route, exit, enter, park, start }
             });
             Ok((ctxs, alone))
         };
@@ -687,10 +726,14 @@ impl FleetPlanner {
                 }
             }
             let mut planned: Vec<usize> = order.iter().copied().filter(|&i| found[i].is_some()).collect();
-            failed = self.repair(router, req, &ctxs, &alone, &start_cells, &mut table, &mut found, &mut planned, failed, &out_of_time);
+            failed = self.repair(router, req, &ctxs, &alone, &start_cells, &mut table, &mut found, &mut planned, failed, f64::INFINITY, &out_of_time);
             if failed.is_empty() {
+                let first_makespan_s = found.iter().map(|f| f.as_ref().map_or(0.0, Found::arrival)).fold(0.0, f64::max);
+                let rounds = self.improve(router, req, &ctxs, &alone, &start_cells, &mut table, &mut found, &mut planned, &out_of_time);
                 let plans: Vec<RobotPlan> = found.into_iter().zip(&req.robots).zip(&alone).filter_map(|((f, r), a)| Some(f?.into_plan(r, a.plan.total_time_s))).collect();
-                return Ok(summarise(plans, req, attempts, planned.iter().map(|&i| req.robots[i].id.clone()).collect()));
+                let mut plan = summarise(plans, req, attempts, planned.iter().map(|&i| req.robots[i].id.clone()).collect());
+                (plan.first_makespan_s, plan.improve_rounds) = (first_makespan_s, rounds);
+                return Ok(plan);
             }
             let issues = |failed: Vec<(usize, String)>| failed.into_iter().map(|(i, reason)| RobotIssue { robot: req.robots[i].id.clone(), reason }).collect();
             if out_of_time() {
@@ -735,6 +778,7 @@ impl FleetPlanner {
         found: &mut [Option<Found>],
         planned: &mut Vec<usize>,
         failed: Vec<(usize, String)>,
+        deadline: f64,
         out_of_time: &dyn Fn() -> bool,
     ) -> Vec<(usize, String)> {
         let n = req.robots.len();
@@ -773,15 +817,17 @@ impl FleetPlanner {
                     table.reserve(c, 0.0, until, id(*i));
                 }
             }
-            match Searcher::new(self, router, table, id(j), &req.robots[j]).plan(&ctxs[j]) {
+            match Searcher::new(self, router, table, id(j), &req.robots[j]).before(deadline).plan(&ctxs[j]) {
                 Ok(f) => {
                     table.release(start_cells[j].iter().copied(), id(j));
                     f.reserve(table, id(j), self);
                     found[j] = Some(f);
                     planned.retain(|i| !blockers.contains(i));
                     planned.push(j);
-                    for (i, _) in taken {
-                        match Searcher::new(self, router, table, id(i), &req.robots[i]).plan(&ctxs[i]) {
+                    for (i, old) in taken {
+                        // The old plan may still fit round the new one.
+                        let again = if old.fits(table, id(i), self) { Ok(old) } else { Searcher::new(self, router, table, id(i), &req.robots[i]).before(deadline).plan(&ctxs[i]) };
+                        match again {
                             Ok(f) => {
                                 table.release(start_cells[i].iter().copied(), id(i));
                                 f.reserve(table, id(i), self);
@@ -803,6 +849,108 @@ impl FleetPlanner {
             }
         }
         left
+    }
+
+    /// Improves a complete plan's makespan, one large-neighbourhood step a
+    /// round: the robot arriving last is planned again first, with the
+    /// robots its plan alone would meet taken out of the table; those are
+    /// planned again after it (in their order, keeping their plans where
+    /// they still fit), and any that then find no plan are repaired as in
+    /// [`FleetPlanner::repair`]. The round is kept if every robot has a
+    /// plan and the makespan fell by [`IMPROVE_MIN_S`]; otherwise the
+    /// plans are put back as they were and improvement stops (only the
+    /// last robot can lower the makespan). Every plan in the table stays
+    /// clear of the others throughout.
+    #[expect(clippy::too_many_arguments, reason = "private; the planner's state for one order")]
+    fn improve(
+        &self,
+        router: &Router,
+        req: &FleetRequest,
+        ctxs: &[Vec<Ctx>],
+        alone: &[Alone],
+        start_cells: &[Vec<u32>],
+        table: &mut Table,
+        found: &mut Vec<Option<Found>>,
+        planned: &mut Vec<usize>,
+        out_of_time: &dyn Fn() -> bool,
+    ) -> u32 {
+        let n = found.len();
+        let id = |i: usize| -> u32 {
+            #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
+            let me = i as u32;
+            me
+        };
+        let makespan = |found: &[Option<Found>]| found.iter().map(|f| f.as_ref().map_or(0.0, Found::arrival)).fold(0.0, f64::max);
+        // No robot arrives before it would alone; the last of those is a
+        // bound no round can pass.
+        let bound = alone.iter().map(|a| a.found.arrival()).fold(0.0, f64::max);
+        let began = std::time::Instant::now();
+        let mut kept = 0;
+        for _ in 0..MAX_IMPROVE_ROUNDS {
+            if out_of_time() || began.elapsed().as_secs_f64() >= self.params.improve_s {
+                return kept;
+            }
+            let Some(last) = (0..n).max_by(|&a, &b| {
+                let t = |i: usize| found[i].as_ref().map_or(0.0, Found::arrival);
+                t(a).total_cmp(&t(b))
+            }) else {
+                return kept;
+            };
+            let before = makespan(found);
+            if before <= bound * IMPROVE_NEAR {
+                return kept;
+            }
+            // What to put back if the round fails: the plans (the table is
+            // mended from them; a copy of it costs more than the round).
+            let saved = (found.clone(), planned.clone());
+            // Every robot planned again must arrive before this, or the
+            // round is lost anyway.
+            let deadline = before - IMPROVE_MIN_S;
+            let met = alone[last].found.meets(table, id(last), self);
+            let mut group = vec![last];
+            group.extend(planned.iter().copied().filter(|&i| i != last && met.binary_search(&id(i)).is_ok()));
+            let taken: Vec<(usize, Found)> = group.iter().filter_map(|&i| Some((i, found[i].take()?))).collect();
+            for (i, f) in &taken {
+                table.release(f.cells(self), id(*i));
+                let until = self.vacated_by(router, &req.robots[*i]);
+                for &c in &start_cells[*i] {
+                    table.reserve(c, 0.0, until, id(*i));
+                }
+            }
+            planned.retain(|i| !group.contains(i));
+            let mut failed = Vec::new();
+            for (k, (i, old)) in taken.into_iter().enumerate() {
+                let again = if k > 0 && old.fits(table, id(i), self) { Ok(old) } else { Searcher::new(self, router, table, id(i), &req.robots[i]).before(deadline).plan(&ctxs[i]) };
+                match again {
+                    Ok(f) => {
+                        table.release(start_cells[i].iter().copied(), id(i));
+                        f.reserve(table, id(i), self);
+                        found[i] = Some(f);
+                        planned.push(i);
+                    }
+                    Err(reason) => failed.push((i, reason)),
+                }
+            }
+            let left = if failed.is_empty() { failed } else { self.repair(router, req, ctxs, alone, start_cells, table, found, planned, failed, deadline, out_of_time) };
+            if !left.is_empty() || makespan(found) > before - IMPROVE_MIN_S {
+                let changed: Vec<usize> = (0..n).filter(|&i| found[i] != saved.0[i]).collect();
+                for &i in &changed {
+                    if let Some(f) = &found[i] {
+                        table.release(f.cells(self), id(i));
+                    }
+                    table.release(start_cells[i].iter().copied(), id(i));
+                }
+                (*found, *planned) = saved;
+                for &i in &changed {
+                    if let Some(f) = &found[i] {
+                        f.reserve(table, id(i), self);
+                    }
+                }
+                return kept;
+            }
+            kept += 1;
+        }
+        kept
     }
 
     /// When a robot that leaves its start within [`START_SLACK_S`] of its
@@ -873,6 +1021,7 @@ fn touches(cells: &[u32], way: &[u32]) -> bool {
 /// and where it parks.
 struct Alone {
     plan: RobotPlan,
+    found: Found,
     route: Vec<u32>,
     exit: Vec<u32>,
     enter: Vec<u32>,
@@ -1000,7 +1149,7 @@ fn summarise(plans: Vec<RobotPlan>, req: &FleetRequest, attempts: u32, order: Ve
     let total_wait_s = plans.iter().map(|p| p.wait_s).sum();
     let lower_bound_makespan_s = plans.iter().zip(&req.robots).map(|(p, r)| r.earliest_start_s + p.independent_s).fold(0.0, f64::max);
     let lower_bound_sum_s = plans.iter().map(|p| p.independent_s).sum();
-    FleetPlan { plans, makespan_s, sum_of_times_s, total_wait_s, lower_bound_makespan_s, lower_bound_sum_s, attempts, order }
+    FleetPlan { plans, makespan_s, sum_of_times_s, total_wait_s, lower_bound_makespan_s, lower_bound_sum_s, attempts, order, first_makespan_s: makespan_s, improve_rounds: 0 }
 }
 
 #[cfg(test)]

@@ -67,6 +67,15 @@ enum SweepRef {
     Owned(Sweep),
 }
 
+impl SweepRef {
+    fn get<'s>(&'s self, planner: &'s FleetPlanner) -> &'s Sweep {
+        match self {
+            Self::Edge(e) => &planner.edge_sweeps[*e as usize],
+            Self::Owned(s) => s,
+        }
+    }
+}
+
 /// A robot's plan before it is written out.
 #[derive(Debug, Clone, PartialEq)]
 pub(super) struct Found {
@@ -132,13 +141,24 @@ pub(super) struct Searcher<'a> {
     speed: f32,
     n: u32,
     busy: Vec<(f64, f64)>,
+    /// Arrivals later than this are not wanted: states that cannot reach
+    /// the goal before it are dropped.
+    deadline: f64,
 }
 
 impl<'a> Searcher<'a> {
     pub(super) fn new(fp: &'a FleetPlanner, router: &'a Router, table: &'a Table, me: u32, spec: &'a RobotSpec) -> Self {
         #[expect(clippy::cast_possible_truncation, reason = "node counts fit u32")]
         let n = router.graph().nodes.len() as u32;
-        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new() }
+        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new(), deadline: f64::INFINITY }
+    }
+
+    /// The same searcher, wanting arrivals at the last goal before
+    /// `deadline` only (a plan arriving later fails). Searches that
+    /// cannot make it then end early instead of exploring every state.
+    pub(super) fn before(mut self, deadline: f64) -> Self {
+        self.deadline = deadline;
+        self
     }
 
     fn s_place(&self) -> u32 {
@@ -512,7 +532,13 @@ impl<'a> Searcher<'a> {
         };
         push(&mut states, &mut open, State { place: ctx.start_place, iv: iv0 as u32, g: t, parent: u32::MAX, depart: 0.0, mac: u32::MAX, terminal: false }, 0.0);
         let mut found = None;
-        while let Some(Reverse((_, si))) = open.pop() {
+        // A lower bound on the arrival at the leg's goal is one on the
+        // last goal's too.
+        let cutoff = if self.deadline.is_finite() { super::ordered(self.deadline) } else { i64::MAX };
+        while let Some(Reverse((f, si))) = open.pop() {
+            if f >= cutoff {
+                return Err(format!("no conflict-free way to the goal before {:.1} s", self.deadline));
+            }
             let s = states[si as usize];
             if s.terminal {
                 found = Some(si);
@@ -635,10 +661,8 @@ impl Found {
 
     /// Adds the cells a move sweeps to `v` (none for standing).
     fn swept(ev: &Event, planner: &FleetPlanner, v: &mut Vec<u32>) {
-        match ev {
-            Event::Move { sweep: SweepRef::Edge(e), .. } => v.extend(planner.edge_sweeps[*e as usize].spans.iter().map(|s| s.cell)),
-            Event::Move { sweep: SweepRef::Owned(sw), .. } => v.extend(sw.spans.iter().map(|s| s.cell)),
-            Event::Stand { .. } => {}
+        if let Event::Move { sweep, .. } = ev {
+            v.extend(sweep.get(planner).spans.iter().map(|s| s.cell));
         }
     }
 
@@ -673,15 +697,67 @@ impl Found {
 
     /// When the plan first drives into any of `cells` (sorted): the
     /// departure of the first move that sweeps one, a bound from below.
-    /// `None` if no move does.
+    /// `None` if no move does. Only a sweep's runs in the blocks of `cells`
+    /// are looked at (a robot's start is a few blocks; its plan crosses
+    /// thousands).
     pub(super) fn first_pass(&self, planner: &FleetPlanner, cells: &[u32]) -> Option<f64> {
-        let mut v = Vec::new();
+        let mut blocks: Vec<u32> = cells.iter().map(|&c| planner.grid.block_of(c)).collect();
+        blocks.sort_unstable();
+        blocks.dedup();
         self.events.iter().find_map(|ev| {
-            let Event::Move { depart, .. } = ev else { return None };
-            v.clear();
-            Self::swept(ev, planner, &mut v);
-            v.iter().any(|c| cells.binary_search(c).is_ok()).then_some(*depart)
+            let Event::Move { depart, sweep, .. } = ev else { return None };
+            let sw = sweep.get(planner);
+            let mut from = 0;
+            let hit = sw.groups.iter().any(|g| {
+                let run = &sw.spans[from..g.end as usize];
+                from = g.end as usize;
+                blocks.binary_search(&g.block).is_ok() && run.iter().any(|sp| cells.binary_search(&sp.cell).is_ok())
+            });
+            hit.then_some(*depart)
         })
+    }
+
+    /// Calls `f` with every cell the plan holds and the window it holds it
+    /// (margins not added), until `f` returns false; whether it never did.
+    fn holds_all(&self, planner: &FleetPlanner, mut f: impl FnMut(u32, f64, f64) -> bool) -> bool {
+        self.events.iter().all(|ev| match ev {
+            Event::Stand { cells, from, until, .. } => cells.iter().all(|&c| f(c, *from, *until)),
+            Event::Move { sweep, depart, speed, .. } => {
+                let sw = sweep.get(planner);
+                sw.spans.iter().all(|sp| {
+                    let (a, b) = sw.times(sp, *speed);
+                    f(sp.cell, depart + a, depart + b)
+                })
+            }
+        })
+    }
+
+    /// Whether the plan meets nobody in `table` (holds of `me` aside): a
+    /// plan made before others were taken out and planned again may still
+    /// fit, and keeping it saves a search and keeps its arrival.
+    pub(super) fn fits(&self, table: &Table, me: u32, planner: &FleetPlanner) -> bool {
+        self.holds_all(planner, |c, t0, t1| table.latest_overlap(c, me, t0 - TIME_MARGIN_S, t1 + TIME_MARGIN_S).is_none())
+    }
+
+    /// The robots in `table` (`me` aside) this plan would meet, sorted.
+    pub(super) fn meets(&self, table: &Table, me: u32, planner: &FleetPlanner) -> Vec<u32> {
+        let mut out = Vec::new();
+        self.holds_all(planner, |c, t0, t1| {
+            table.overlapping(c, me, t0 - TIME_MARGIN_S, t1 + TIME_MARGIN_S, &mut out);
+            if out.len() > 4096 {
+                out.sort_unstable();
+                out.dedup();
+            }
+            true
+        });
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+
+    /// Arrival at the last goal, seconds.
+    pub(super) fn arrival(&self) -> f64 {
+        self.goal_arrivals.last().copied().unwrap_or(0.0)
     }
 
     /// The cells where the robot parks for good (none if it does not).
@@ -703,11 +779,7 @@ impl Found {
                     }
                 }
                 Event::Move { sweep, depart, speed, .. } => {
-                    let sw = match sweep {
-                        SweepRef::Edge(e) => &planner.edge_sweeps[*e as usize],
-                        SweepRef::Owned(s) => s,
-                    };
-                    table.reserve_sweep(sw, *depart, *speed, me);
+                    table.reserve_sweep(sweep.get(planner), *depart, *speed, me);
                 }
             }
         }

@@ -456,6 +456,18 @@ impl Table {
         list.finite[from..].iter().take_while(|h| h.t0 < hi).filter(|h| h.t1 > lo && h.robot != me).map(|h| h.t1).reduce(f64::max)
     }
 
+    /// Adds to `out` the robots other than `me` whose holds on `cell`
+    /// overlap the open window `(lo, hi)`.
+    pub(super) fn overlapping(&self, cell: u32, me: u32, lo: f64, hi: f64, out: &mut Vec<u32>) {
+        let list = &self.lists[self.slot[cell as usize] as usize];
+        out.extend(list.forever.iter().filter(|h| h.robot != me && h.t0 < hi).map(|h| h.robot));
+        if list.finite.first().is_none_or(|h| h.t0 >= hi) || lo >= list.end {
+            return;
+        }
+        let from = list.finite.partition_point(|h| h.t0 <= lo - list.longest);
+        out.extend(list.finite[from..].iter().take_while(|h| h.t0 < hi).filter(|h| h.t1 > lo && h.robot != me).map(|h| h.robot));
+    }
+
     /// Drops every hold of `robot` on `cells`.
     pub(super) fn release(&mut self, cells: impl IntoIterator<Item = u32>, robot: u32) {
         for c in cells {

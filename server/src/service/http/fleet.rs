@@ -143,6 +143,8 @@ fn plan_json(g: &NavGraph, plan: &FleetPlan, version: i64, separation: f32) -> s
         "lower_bound_sum_s": plan.lower_bound_sum_s,
         "makespan_ratio": ratio,
         "attempts": plan.attempts,
+        "first_makespan_s": plan.first_makespan_s,
+        "improve_rounds": plan.improve_rounds,
         "order": plan.order,
         "plans": plans,
     })

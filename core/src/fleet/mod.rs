@@ -717,11 +717,7 @@ impl FleetPlanner {
                     None => Searcher::new(self, router, &table, me, r).plan(&ctxs[i]),
                 };
                 match result {
-                    Ok(f) => {
-                        table.release(start_cells[i].iter().copied(), me);
-                        f.reserve(&mut table, me, self);
-                        found[i] = Some(f);
-                    }
+                    Ok(f) => self.put_in(&start_cells, &mut table, &mut found, i, f),
                     Err(reason) => failed.push((i, reason)),
                 }
             }
@@ -755,6 +751,40 @@ impl FleetPlanner {
         }
     }
 
+    /// Takes the plans of `robots` out of the table; each then holds its
+    /// start again, as a robot not yet planned does.
+    fn take_out(&self, router: &Router, req: &FleetRequest, start_cells: &[Vec<u32>], table: &mut Table, found: &mut [Option<Found>], robots: &[usize]) -> Vec<(usize, Found)> {
+        let taken: Vec<(usize, Found)> = robots.iter().filter_map(|&i| Some((i, found[i].take()?))).collect();
+        for (i, f) in &taken {
+            table.release(f.cells(self), robot_id(*i));
+            let until = self.vacated_by(router, &req.robots[*i]);
+            for &c in &start_cells[*i] {
+                table.reserve(c, 0.0, until, robot_id(*i));
+            }
+        }
+        taken
+    }
+
+    /// Puts robot `i`'s plan `f` in the table (its start is no longer held
+    /// beyond the plan).
+    fn put_in(&self, start_cells: &[Vec<u32>], table: &mut Table, found: &mut [Option<Found>], i: usize, f: Found) {
+        table.release(start_cells[i].iter().copied(), robot_id(i));
+        f.reserve(table, robot_id(i), self);
+        found[i] = Some(f);
+    }
+
+    /// Robot `i`, taken out while others were planned, planned again: its
+    /// old plan if that still fits round theirs (which saves a search and
+    /// keeps its arrival), else a new search.
+    #[expect(clippy::too_many_arguments, reason = "private; the planner's state for one order")]
+    fn again(&self, router: &Router, req: &FleetRequest, ctxs: &[Vec<Ctx>], table: &Table, i: usize, old: Found, deadline: f64) -> Result<Found, String> {
+        if old.fits(table, robot_id(i), self) {
+            Ok(old)
+        } else {
+            Searcher::new(self, router, table, robot_id(i), &req.robots[i]).before(deadline).plan(&ctxs[i])
+        }
+    }
+
     /// Repairs after a pass: each robot that found no plan is planned with
     /// the robots that park on its way alone taken out of the table, and
     /// the robots that drive through its start (the first to do so on the
@@ -785,11 +815,6 @@ impl FleetPlanner {
         let mut tries = vec![0u32; n];
         let mut queue: std::collections::VecDeque<(usize, String)> = failed.into();
         let mut left = Vec::new();
-        let id = |i: usize| -> u32 {
-            #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
-            let me = i as u32;
-            me
-        };
         while let Some((j, reason)) = queue.pop_front() {
             tries[j] += 1;
             if tries[j] > MAX_REPAIRS || out_of_time() {
@@ -809,29 +834,16 @@ impl FleetPlanner {
                 left.push((j, reason));
                 continue;
             }
-            let taken: Vec<(usize, Found)> = blockers.iter().filter_map(|&i| Some((i, found[i].take()?))).collect();
-            for (i, f) in &taken {
-                table.release(f.cells(self), id(*i));
-                let until = self.vacated_by(router, &req.robots[*i]);
-                for &c in &start_cells[*i] {
-                    table.reserve(c, 0.0, until, id(*i));
-                }
-            }
-            match Searcher::new(self, router, table, id(j), &req.robots[j]).before(deadline).plan(&ctxs[j]) {
+            let taken = self.take_out(router, req, start_cells, table, found, &blockers);
+            match Searcher::new(self, router, table, robot_id(j), &req.robots[j]).before(deadline).plan(&ctxs[j]) {
                 Ok(f) => {
-                    table.release(start_cells[j].iter().copied(), id(j));
-                    f.reserve(table, id(j), self);
-                    found[j] = Some(f);
+                    self.put_in(start_cells, table, found, j, f);
                     planned.retain(|i| !blockers.contains(i));
                     planned.push(j);
                     for (i, old) in taken {
-                        // The old plan may still fit round the new one.
-                        let again = if old.fits(table, id(i), self) { Ok(old) } else { Searcher::new(self, router, table, id(i), &req.robots[i]).before(deadline).plan(&ctxs[i]) };
-                        match again {
+                        match self.again(router, req, ctxs, table, i, old, deadline) {
                             Ok(f) => {
-                                table.release(start_cells[i].iter().copied(), id(i));
-                                f.reserve(table, id(i), self);
-                                found[i] = Some(f);
+                                self.put_in(start_cells, table, found, i, f);
                                 planned.push(i);
                             }
                             Err(reason) => queue.push_back((i, reason)),
@@ -840,9 +852,7 @@ impl FleetPlanner {
                 }
                 Err(reason) => {
                     for (i, f) in taken {
-                        table.release(start_cells[i].iter().copied(), id(i));
-                        f.reserve(table, id(i), self);
-                        found[i] = Some(f);
+                        self.put_in(start_cells, table, found, i, f);
                     }
                     queue.push_back((j, reason));
                 }
@@ -875,11 +885,6 @@ impl FleetPlanner {
         out_of_time: &dyn Fn() -> bool,
     ) -> u32 {
         let n = found.len();
-        let id = |i: usize| -> u32 {
-            #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
-            let me = i as u32;
-            me
-        };
         let makespan = |found: &[Option<Found>]| found.iter().map(|f| f.as_ref().map_or(0.0, Found::arrival)).fold(0.0, f64::max);
         // No robot arrives before it would alone; the last of those is a
         // bound no round can pass.
@@ -906,26 +911,19 @@ impl FleetPlanner {
             // Every robot planned again must arrive before this, or the
             // round is lost anyway.
             let deadline = before - IMPROVE_MIN_S;
-            let met = alone[last].found.meets(table, id(last), self);
+            let met = alone[last].found.meets(table, robot_id(last), self);
             let mut group = vec![last];
-            group.extend(planned.iter().copied().filter(|&i| i != last && met.binary_search(&id(i)).is_ok()));
-            let taken: Vec<(usize, Found)> = group.iter().filter_map(|&i| Some((i, found[i].take()?))).collect();
-            for (i, f) in &taken {
-                table.release(f.cells(self), id(*i));
-                let until = self.vacated_by(router, &req.robots[*i]);
-                for &c in &start_cells[*i] {
-                    table.reserve(c, 0.0, until, id(*i));
-                }
-            }
+            group.extend(planned.iter().copied().filter(|&i| i != last && met.binary_search(&robot_id(i)).is_ok()));
+            let taken = self.take_out(router, req, start_cells, table, found, &group);
             planned.retain(|i| !group.contains(i));
             let mut failed = Vec::new();
             for (k, (i, old)) in taken.into_iter().enumerate() {
-                let again = if k > 0 && old.fits(table, id(i), self) { Ok(old) } else { Searcher::new(self, router, table, id(i), &req.robots[i]).before(deadline).plan(&ctxs[i]) };
+                // The last robot is searched again (its old plan fits, by
+                // definition); the others keep theirs where they can.
+                let again = if k == 0 { Searcher::new(self, router, table, robot_id(i), &req.robots[i]).before(deadline).plan(&ctxs[i]) } else { self.again(router, req, ctxs, table, i, old, deadline) };
                 match again {
                     Ok(f) => {
-                        table.release(start_cells[i].iter().copied(), id(i));
-                        f.reserve(table, id(i), self);
-                        found[i] = Some(f);
+                        self.put_in(start_cells, table, found, i, f);
                         planned.push(i);
                     }
                     Err(reason) => failed.push((i, reason)),
@@ -936,14 +934,14 @@ impl FleetPlanner {
                 let changed: Vec<usize> = (0..n).filter(|&i| found[i] != saved.0[i]).collect();
                 for &i in &changed {
                     if let Some(f) = &found[i] {
-                        table.release(f.cells(self), id(i));
+                        table.release(f.cells(self), robot_id(i));
                     }
-                    table.release(start_cells[i].iter().copied(), id(i));
+                    table.release(start_cells[i].iter().copied(), robot_id(i));
                 }
                 (*found, *planned) = saved;
                 for &i in &changed {
                     if let Some(f) = &found[i] {
-                        f.reserve(table, id(i), self);
+                        f.reserve(table, robot_id(i), self);
                     }
                 }
                 return kept;
@@ -1009,6 +1007,13 @@ impl FleetPlanner {
         Ok(())
     }
 
+}
+
+/// A robot's id in the reservation table: its index in the request.
+fn robot_id(i: usize) -> u32 {
+    #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
+    let me = i as u32;
+    me
 }
 
 /// Whether any of `cells` lies on `way` (sorted cells).

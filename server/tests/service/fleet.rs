@@ -85,6 +85,10 @@ async fn a_fleet_gets_timed_plans_and_bad_fleets_name_their_robots() {
     }
     let (makespan, bound) = (plan["makespan_s"].as_f64().expect("makespan"), plan["lower_bound_makespan_s"].as_f64().expect("bound"));
     assert!(makespan >= bound - 1e-6 && bound > 0.0, "{makespan} vs {bound}");
+    // Improvement rounds only ever lower the first plan's makespan.
+    let first = plan["first_makespan_s"].as_f64().expect("first makespan");
+    assert!(makespan <= first + 1e-6, "{makespan} after improvement, {first} before");
+    assert!(plan["improve_rounds"].as_u64().is_some(), "{plan}");
     assert_eq!(plan["frame"], "map");
 
     // Two robots on one spot: 422 naming both

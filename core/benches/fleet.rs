@@ -3,6 +3,8 @@
 //! the makespan against its lower bound (every robot alone), the sum of
 //! times against the sum of independent times, the waits, and what the
 //! independent checker finds in the joint plans and in independent routes.
+//! Where improvement rounds lowered the makespan, `N_robots_first_plan`
+//! times the same request without them.
 //!
 //! `cargo bench -p orchard-core --bench fleet`
 
@@ -67,6 +69,11 @@ fn bench(c: &mut Criterion) {
                 alone_conflicts.len(),
             );
             group.bench_function(format!("{n}_robots"), |b| b.iter(|| black_box(planner.plan(&router, &req).expect("plan"))));
+            if plan.improve_rounds > 0 {
+                // The same request without improvement rounds: the time to the first plan.
+                let first = FleetPlanner::new(&router, FleetParams { improve_s: 0.0, ..FleetParams::default() }).expect("planner");
+                group.bench_function(format!("{n}_robots_first_plan"), |b| b.iter(|| black_box(first.plan(&router, &req).expect("plan"))));
+            }
         }
         group.bench_function("prepare", |b| b.iter(|| black_box(FleetPlanner::new(&router, FleetParams::default()).expect("planner"))));
         group.finish();

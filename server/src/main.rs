@@ -9,6 +9,7 @@ use clap::Parser;
 use orchard_server::service::config::LogFormat;
 
 fn main() -> std::process::ExitCode {
+    quiet_broken_pipe();
     let args = cli::Cli::parse();
     init_logging(args.log_format);
     match cli::run(args) {
@@ -18,6 +19,21 @@ fn main() -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// Ends the process quietly when stdout's reader has gone (`orchard eval
+/// detect | head`): `println!` panics on a broken pipe, as Rust ignores
+/// SIGPIPE, and the crate forbids the `unsafe` that would restore it. The
+/// exit status is the shell's for a process killed by SIGPIPE (128 + 13).
+fn quiet_broken_pipe() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let text = info.payload().downcast_ref::<String>().map(String::as_str).or_else(|| info.payload().downcast_ref::<&str>().copied()).unwrap_or("");
+        if text.starts_with("failed printing to stdout") && text.contains("Broken pipe") {
+            std::process::exit(141);
+        }
+        default(info);
+    }));
 }
 
 /// Logs to stderr as text (coloured on a terminal) or JSON lines; `RUST_LOG`

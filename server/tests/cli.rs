@@ -24,6 +24,24 @@ fn info_describes_a_real_pcd() {
 }
 
 #[test]
+fn output_into_a_closed_pipe_ends_quietly() {
+    // `orchard info ... | head -0`: the reader is gone before the first line
+    // (the file is read first), so every write fails with a broken pipe.
+    let mut child = orchard()
+        .arg("info")
+        .arg(shared_data("orchard_scans/orchard_colored.pcd"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("runs");
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("waits");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(out.status.code(), Some(141), "{err}");
+}
+
+#[test]
 fn info_json_is_machine_readable() {
     let out = orchard().arg("info").arg("--json").arg(shared_data("isprs/samp11-utm.pcd")).output().expect("runs");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -110,7 +110,7 @@ pub const DEFAULT_MAX_STATES: usize = 200_000;
 /// Default most wall-clock time one plan may take, seconds.
 pub const DEFAULT_TIME_BUDGET_S: f64 = 30.0;
 /// Default most time spent lowering the makespan of a plan found, seconds.
-pub const DEFAULT_IMPROVE_S: f64 = 1.0;
+pub const DEFAULT_IMPROVE_S: f64 = 0.5;
 /// Most rounds of makespan improvement.
 const MAX_IMPROVE_ROUNDS: u32 = 64;
 /// Least fall in makespan an improvement round must bring, seconds.
@@ -153,9 +153,9 @@ pub struct FleetParams {
     /// single-robot searches. Default: [`DEFAULT_TIME_BUDGET_S`].
     pub time_budget_s: f64,
     /// Most wall-clock time spent lowering the makespan once every robot
-    /// has a plan, seconds (rounds start while it lasts; see
-    /// `FleetPlanner::improve`); 0 turns it off. Default:
-    /// [`DEFAULT_IMPROVE_S`].
+    /// has a plan, seconds (checked between searches; a round it cuts
+    /// short is put back; see `FleetPlanner::improve`); 0 turns it off.
+    /// Default: [`DEFAULT_IMPROVE_S`].
     pub improve_s: f64,
 }
 
@@ -890,9 +890,11 @@ impl FleetPlanner {
         // bound no round can pass.
         let bound = alone.iter().map(|a| a.found.arrival()).fold(0.0, f64::max);
         let began = std::time::Instant::now();
+        // Checked between searches: a round the budget cuts short is put back.
+        let over = || out_of_time() || began.elapsed().as_secs_f64() >= self.params.improve_s;
         let mut kept = 0;
         for _ in 0..MAX_IMPROVE_ROUNDS {
-            if out_of_time() || began.elapsed().as_secs_f64() >= self.params.improve_s {
+            if over() {
                 return kept;
             }
             let Some(last) = (0..n).max_by(|&a, &b| {
@@ -920,7 +922,13 @@ impl FleetPlanner {
             for (k, (i, old)) in taken.into_iter().enumerate() {
                 // The last robot is searched again (its old plan fits, by
                 // definition); the others keep theirs where they can.
-                let again = if k == 0 { Searcher::new(self, router, table, robot_id(i), &req.robots[i]).before(deadline).plan(&ctxs[i]) } else { self.again(router, req, ctxs, table, i, old, deadline) };
+                let again = if over() {
+                    Err(OUT_OF_TIME.to_owned())
+                } else if k == 0 {
+                    Searcher::new(self, router, table, robot_id(i), &req.robots[i]).before(deadline).plan(&ctxs[i])
+                } else {
+                    self.again(router, req, ctxs, table, i, old, deadline)
+                };
                 match again {
                     Ok(f) => {
                         self.put_in(start_cells, table, found, i, f);
@@ -929,7 +937,7 @@ impl FleetPlanner {
                     Err(reason) => failed.push((i, reason)),
                 }
             }
-            let left = if failed.is_empty() { failed } else { self.repair(router, req, ctxs, alone, start_cells, table, found, planned, failed, deadline, out_of_time) };
+            let left = if failed.is_empty() { failed } else { self.repair(router, req, ctxs, alone, start_cells, table, found, planned, failed, deadline, &over) };
             if !left.is_empty() || makespan(found) > before - IMPROVE_MIN_S {
                 let changed: Vec<usize> = (0..n).filter(|&i| found[i] != saved.0[i]).collect();
                 for &i in &changed {

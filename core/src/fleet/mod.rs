@@ -722,10 +722,11 @@ impl FleetPlanner {
                 }
             }
             let mut planned: Vec<usize> = order.iter().copied().filter(|&i| found[i].is_some()).collect();
-            failed = self.repair(router, req, &ctxs, &alone, &start_cells, &mut table, &mut found, &mut planned, failed, f64::INFINITY, &out_of_time);
+            let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells };
+            failed = self.repair(&inputs, &mut table, &mut found, &mut planned, failed, f64::INFINITY, &out_of_time);
             if failed.is_empty() {
-                let first_makespan_s = found.iter().map(|f| f.as_ref().map_or(0.0, Found::arrival)).fold(0.0, f64::max);
-                let rounds = self.improve(router, req, &ctxs, &alone, &start_cells, &mut table, &mut found, &mut planned, &out_of_time);
+                let first_makespan_s = latest_arrival(&found);
+                let rounds = self.improve(&inputs, &mut table, &mut found, &mut planned, &out_of_time);
                 let plans: Vec<RobotPlan> = found.into_iter().zip(&req.robots).zip(&alone).filter_map(|((f, r), a)| Some(f?.into_plan(r, a.plan.total_time_s))).collect();
                 let mut plan = summarise(plans, req, attempts, planned.iter().map(|&i| req.robots[i].id.clone()).collect());
                 (plan.first_makespan_s, plan.improve_rounds) = (first_makespan_s, rounds);
@@ -753,12 +754,12 @@ impl FleetPlanner {
 
     /// Takes the plans of `robots` out of the table; each then holds its
     /// start again, as a robot not yet planned does.
-    fn take_out(&self, router: &Router, req: &FleetRequest, start_cells: &[Vec<u32>], table: &mut Table, found: &mut [Option<Found>], robots: &[usize]) -> Vec<(usize, Found)> {
+    fn take_out(&self, inputs: &Inputs<'_>, table: &mut Table, found: &mut [Option<Found>], robots: &[usize]) -> Vec<(usize, Found)> {
         let taken: Vec<(usize, Found)> = robots.iter().filter_map(|&i| Some((i, found[i].take()?))).collect();
         for (i, f) in &taken {
             table.release(f.cells(self), robot_id(*i));
-            let until = self.vacated_by(router, &req.robots[*i]);
-            for &c in &start_cells[*i] {
+            let until = self.vacated_by(inputs.router, &inputs.req.robots[*i]);
+            for &c in &inputs.start_cells[*i] {
                 table.reserve(c, 0.0, until, robot_id(*i));
             }
         }
@@ -776,13 +777,17 @@ impl FleetPlanner {
     /// Robot `i`, taken out while others were planned, planned again: its
     /// old plan if that still fits round theirs (which saves a search and
     /// keeps its arrival), else a new search.
-    #[expect(clippy::too_many_arguments, reason = "private; the planner's state for one order")]
-    fn again(&self, router: &Router, req: &FleetRequest, ctxs: &[Vec<Ctx>], table: &Table, i: usize, old: Found, deadline: f64) -> Result<Found, String> {
+    fn again(&self, inputs: &Inputs<'_>, table: &Table, i: usize, old: Found, deadline: f64) -> Result<Found, String> {
         if old.fits(table, robot_id(i), self) {
             Ok(old)
         } else {
-            Searcher::new(self, router, table, robot_id(i), &req.robots[i]).before(deadline).plan(&ctxs[i])
+            self.search(inputs, table, i, deadline)
         }
+    }
+
+    /// Robot `i` searched against `table`, arriving before `deadline`.
+    fn search(&self, inputs: &Inputs<'_>, table: &Table, i: usize, deadline: f64) -> Result<Found, String> {
+        Searcher::new(self, inputs.router, table, robot_id(i), &inputs.req.robots[i]).before(deadline).plan(&inputs.ctxs[i])
     }
 
     /// Repairs after a pass: each robot that found no plan is planned with
@@ -799,11 +804,7 @@ impl FleetPlanner {
     #[expect(clippy::too_many_arguments, reason = "private; the planner's state for one order")]
     fn repair(
         &self,
-        router: &Router,
-        req: &FleetRequest,
-        ctxs: &[Vec<Ctx>],
-        alone: &[Alone],
-        start_cells: &[Vec<u32>],
+        inputs: &Inputs<'_>,
         table: &mut Table,
         found: &mut [Option<Found>],
         planned: &mut Vec<usize>,
@@ -811,7 +812,8 @@ impl FleetPlanner {
         deadline: f64,
         out_of_time: &dyn Fn() -> bool,
     ) -> Vec<(usize, String)> {
-        let n = req.robots.len();
+        let (alone, start_cells) = (inputs.alone, inputs.start_cells);
+        let n = inputs.req.robots.len();
         let mut tries = vec![0u32; n];
         let mut queue: std::collections::VecDeque<(usize, String)> = failed.into();
         let mut left = Vec::new();
@@ -834,14 +836,14 @@ impl FleetPlanner {
                 left.push((j, reason));
                 continue;
             }
-            let taken = self.take_out(router, req, start_cells, table, found, &blockers);
-            match Searcher::new(self, router, table, robot_id(j), &req.robots[j]).before(deadline).plan(&ctxs[j]) {
+            let taken = self.take_out(inputs, table, found, &blockers);
+            match self.search(inputs, table, j, deadline) {
                 Ok(f) => {
                     self.put_in(start_cells, table, found, j, f);
                     planned.retain(|i| !blockers.contains(i));
                     planned.push(j);
                     for (i, old) in taken {
-                        match self.again(router, req, ctxs, table, i, old, deadline) {
+                        match self.again(inputs, table, i, old, deadline) {
                             Ok(f) => {
                                 self.put_in(start_cells, table, found, i, f);
                                 planned.push(i);
@@ -871,21 +873,10 @@ impl FleetPlanner {
     /// plans are put back as they were and improvement stops (only the
     /// last robot can lower the makespan). Every plan in the table stays
     /// clear of the others throughout.
-    #[expect(clippy::too_many_arguments, reason = "private; the planner's state for one order")]
-    fn improve(
-        &self,
-        router: &Router,
-        req: &FleetRequest,
-        ctxs: &[Vec<Ctx>],
-        alone: &[Alone],
-        start_cells: &[Vec<u32>],
-        table: &mut Table,
-        found: &mut Vec<Option<Found>>,
-        planned: &mut Vec<usize>,
-        out_of_time: &dyn Fn() -> bool,
-    ) -> u32 {
+    fn improve(&self, inputs: &Inputs<'_>, table: &mut Table, found: &mut Vec<Option<Found>>, planned: &mut Vec<usize>, out_of_time: &dyn Fn() -> bool) -> u32 {
+        let (alone, start_cells) = (inputs.alone, inputs.start_cells);
         let n = found.len();
-        let makespan = |found: &[Option<Found>]| found.iter().map(|f| f.as_ref().map_or(0.0, Found::arrival)).fold(0.0, f64::max);
+        let arrival = |f: &Option<Found>| f.as_ref().map_or(0.0, Found::arrival);
         // No robot arrives before it would alone; the last of those is a
         // bound no round can pass.
         let bound = alone.iter().map(|a| a.found.arrival()).fold(0.0, f64::max);
@@ -897,13 +888,10 @@ impl FleetPlanner {
             if over() {
                 return kept;
             }
-            let Some(last) = (0..n).max_by(|&a, &b| {
-                let t = |i: usize| found[i].as_ref().map_or(0.0, Found::arrival);
-                t(a).total_cmp(&t(b))
-            }) else {
+            let Some(last) = (0..n).max_by(|&a, &b| arrival(&found[a]).total_cmp(&arrival(&found[b]))) else {
                 return kept;
             };
-            let before = makespan(found);
+            let before = arrival(&found[last]);
             if before <= bound * IMPROVE_NEAR {
                 return kept;
             }
@@ -916,7 +904,7 @@ impl FleetPlanner {
             let met = alone[last].found.meets(table, robot_id(last), self);
             let mut group = vec![last];
             group.extend(planned.iter().copied().filter(|&i| i != last && met.binary_search(&robot_id(i)).is_ok()));
-            let taken = self.take_out(router, req, start_cells, table, found, &group);
+            let taken = self.take_out(inputs, table, found, &group);
             planned.retain(|i| !group.contains(i));
             let mut failed = Vec::new();
             for (k, (i, old)) in taken.into_iter().enumerate() {
@@ -925,9 +913,9 @@ impl FleetPlanner {
                 let again = if over() {
                     Err(OUT_OF_TIME.to_owned())
                 } else if k == 0 {
-                    Searcher::new(self, router, table, robot_id(i), &req.robots[i]).before(deadline).plan(&ctxs[i])
+                    self.search(inputs, table, i, deadline)
                 } else {
-                    self.again(router, req, ctxs, table, i, old, deadline)
+                    self.again(inputs, table, i, old, deadline)
                 };
                 match again {
                     Ok(f) => {
@@ -937,8 +925,8 @@ impl FleetPlanner {
                     Err(reason) => failed.push((i, reason)),
                 }
             }
-            let left = if failed.is_empty() { failed } else { self.repair(router, req, ctxs, alone, start_cells, table, found, planned, failed, deadline, &over) };
-            if !left.is_empty() || makespan(found) > before - IMPROVE_MIN_S {
+            let left = if failed.is_empty() { failed } else { self.repair(inputs, table, found, planned, failed, deadline, &over) };
+            if !left.is_empty() || latest_arrival(found) > deadline {
                 let changed: Vec<usize> = (0..n).filter(|&i| found[i] != saved.0[i]).collect();
                 for &i in &changed {
                     if let Some(f) = &found[i] {
@@ -1015,6 +1003,21 @@ impl FleetPlanner {
         Ok(())
     }
 
+}
+
+/// What one request fixes for its repairs and improvement rounds: the
+/// request, each robot's leg contexts, lone plan and start cells.
+struct Inputs<'a> {
+    router: &'a Router,
+    req: &'a FleetRequest,
+    ctxs: &'a [Vec<Ctx>],
+    alone: &'a [Alone],
+    start_cells: &'a [Vec<u32>],
+}
+
+/// The latest arrival of the plans found (0 if none): their makespan.
+fn latest_arrival(found: &[Option<Found>]) -> f64 {
+    found.iter().flatten().map(Found::arrival).fold(0.0, f64::max)
 }
 
 /// A robot's id in the reservation table: its index in the request.

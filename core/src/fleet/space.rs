@@ -439,33 +439,33 @@ impl Table {
         self.lists.len() == 1
     }
 
+    /// The holds on `cell` by robots other than `me` that overlap the open
+    /// window `(lo, hi)`: those parked there from before `hi`, then the
+    /// finite ones.
+    fn overlaps(&self, cell: u32, me: u32, lo: f64, hi: f64) -> impl Iterator<Item = &Hold> {
+        let list = &self.lists[self.slot[cell as usize] as usize];
+        // Most windows miss every finite hold: after the last, or before the
+        // first. Holds starting before `lo - longest` end before `lo`.
+        let finite: &[Hold] = if list.finite.first().is_none_or(|h| h.t0 >= hi) || lo >= list.end {
+            &[]
+        } else {
+            &list.finite[list.finite.partition_point(|h| h.t0 <= lo - list.longest)..]
+        };
+        let forever = list.forever.iter().filter(move |h| h.robot != me && h.t0 < hi);
+        forever.chain(finite.iter().take_while(move |h| h.t0 < hi).filter(move |h| h.t1 > lo && h.robot != me))
+    }
+
     /// The latest end of the holds on `cell` by robots other than `me` that
     /// overlap the open window `(lo, hi)`, if any (infinite for a robot
     /// parked there).
     pub(super) fn latest_overlap(&self, cell: u32, me: u32, lo: f64, hi: f64) -> Option<f64> {
-        let list = &self.lists[self.slot[cell as usize] as usize];
-        if list.forever.iter().any(|h| h.robot != me && h.t0 < hi) {
-            return Some(f64::INFINITY);
-        }
-        // Most windows miss every hold: after the last, or before the first.
-        if list.finite.first().is_none_or(|h| h.t0 >= hi) || lo >= list.end {
-            return None;
-        }
-        // Holds starting before `lo - longest` end before `lo`.
-        let from = list.finite.partition_point(|h| h.t0 <= lo - list.longest);
-        list.finite[from..].iter().take_while(|h| h.t0 < hi).filter(|h| h.t1 > lo && h.robot != me).map(|h| h.t1).reduce(f64::max)
+        self.overlaps(cell, me, lo, hi).map(|h| h.t1).reduce(f64::max)
     }
 
     /// Adds to `out` the robots other than `me` whose holds on `cell`
     /// overlap the open window `(lo, hi)`.
     pub(super) fn overlapping(&self, cell: u32, me: u32, lo: f64, hi: f64, out: &mut Vec<u32>) {
-        let list = &self.lists[self.slot[cell as usize] as usize];
-        out.extend(list.forever.iter().filter(|h| h.robot != me && h.t0 < hi).map(|h| h.robot));
-        if list.finite.first().is_none_or(|h| h.t0 >= hi) || lo >= list.end {
-            return;
-        }
-        let from = list.finite.partition_point(|h| h.t0 <= lo - list.longest);
-        out.extend(list.finite[from..].iter().take_while(|h| h.t0 < hi).filter(|h| h.t1 > lo && h.robot != me).map(|h| h.robot));
+        out.extend(self.overlaps(cell, me, lo, hi).map(|h| h.robot));
     }
 
     /// Drops every hold of `robot` on `cells`.

@@ -402,6 +402,32 @@ pub struct FleetPlanner {
     in_start: Vec<u32>,
     in_edges: Vec<u32>,
     capacity: usize,
+    scratch: Scratch,
+}
+
+/// The reservation table of a planner's last plan, kept for the next.
+/// Filling a fresh table's memory (page faults) and freeing it were about
+/// a sixth of planning 20 robots; a kept table is overwritten instead. One
+/// table is kept; plans that run at the same time as another make their own.
+#[derive(Debug, Default)]
+struct Scratch(std::sync::Mutex<Option<Table>>);
+
+impl Clone for Scratch {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl Scratch {
+    fn take(&self) -> Option<Table> {
+        self.0.lock().ok()?.take()
+    }
+
+    fn keep(&self, table: Table) {
+        if let Ok(mut kept) = self.0.lock() {
+            *kept = Some(table);
+        }
+    }
 }
 
 impl FleetPlanner {
@@ -465,7 +491,7 @@ impl FleetPlanner {
                 kept.push(p);
             }
         }
-        Ok(Self { params, separation, grid, edge_sweeps, node_cells, in_start, in_edges, capacity: kept.len() })
+        Ok(Self { params, separation, grid, edge_sweeps, node_cells, in_start, in_edges, capacity: kept.len(), scratch: Scratch::default() })
     }
 
     /// The separation kept between robots, metres.
@@ -686,7 +712,19 @@ impl FleetPlanner {
         }
         // Cells the plans will hold, about: each robot's route alone.
         let room = alone.iter().map(|a| a.route.len()).sum();
-        let mut prio = Priorities::new(&alone);
+        let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells };
+        let mut table = self.scratch.take().unwrap_or_else(|| base.clone());
+        let plan = self.orders(&inputs, &base, &mut table, room, &out_of_time);
+        self.scratch.keep(table);
+        plan
+    }
+
+    /// Plans in priority orders, each from `base` copied into `table` (with
+    /// room for about `room` held cells), until one order plans every robot.
+    fn orders(&self, inputs: &Inputs<'_>, base: &Table, table: &mut Table, room: usize, out_of_time: &dyn Fn() -> bool) -> Result<FleetPlan, FleetError> {
+        let (router, req, ctxs, alone, start_cells) = (inputs.router, inputs.req, inputs.ctxs, inputs.alone, inputs.start_cells);
+        let n = req.robots.len();
+        let mut prio = Priorities::new(alone);
         let mut order = prio.order();
         let mut tried: HashSet<Vec<usize>> = HashSet::new();
         // The previous order and its plans: robots in the common prefix of
@@ -696,7 +734,7 @@ impl FleetPlanner {
         loop {
             attempts += 1;
             tried.insert(order.clone());
-            let mut table = base.clone();
+            table.copy_from(base);
             table.make_room(room);
             let (mut kept, keep) = match prev.take() {
                 Some((o, f)) => {
@@ -714,20 +752,19 @@ impl FleetPlanner {
                 let result = match kept.get_mut(i).and_then(Option::take).filter(|_| k < keep) {
                     Some(f) => Ok(f),
                     None if out_of_time() => Err(OUT_OF_TIME.to_owned()),
-                    None => Searcher::new(self, router, &table, me, r).plan(&ctxs[i]),
+                    None => Searcher::new(self, router, table, me, r).plan(&ctxs[i]),
                 };
                 match result {
-                    Ok(f) => self.put_in(&start_cells, &mut table, &mut found, i, f),
+                    Ok(f) => self.put_in(start_cells, table, &mut found, i, f),
                     Err(reason) => failed.push((i, reason)),
                 }
             }
             let mut planned: Vec<usize> = order.iter().copied().filter(|&i| found[i].is_some()).collect();
-            let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells };
-            failed = self.repair(&inputs, &mut table, &mut found, &mut planned, failed, f64::INFINITY, &out_of_time);
+            failed = self.repair(inputs, table, &mut found, &mut planned, failed, f64::INFINITY, out_of_time);
             if failed.is_empty() {
                 let first_makespan_s = latest_arrival(&found);
-                let rounds = self.improve(&inputs, &mut table, &mut found, &mut planned, &out_of_time);
-                let plans: Vec<RobotPlan> = found.into_iter().zip(&req.robots).zip(&alone).filter_map(|((f, r), a)| Some(f?.into_plan(r, a.plan.total_time_s))).collect();
+                let rounds = self.improve(inputs, table, &mut found, &mut planned, out_of_time);
+                let plans: Vec<RobotPlan> = found.into_iter().zip(&req.robots).zip(alone).filter_map(|((f, r), a)| Some(f?.into_plan(r, a.plan.total_time_s))).collect();
                 let mut plan = summarise(plans, req, attempts, planned.iter().map(|&i| req.robots[i].id.clone()).collect());
                 (plan.first_makespan_s, plan.improve_rounds) = (first_makespan_s, rounds);
                 return Ok(plan);
@@ -740,7 +777,7 @@ impl FleetPlanner {
                 return Err(FleetError::NoPlan { robots: issues(failed), attempts });
             }
             for &(j, _) in &failed {
-                prio.learn(j, &order, &found, &alone);
+                prio.learn(j, &order, &found, alone);
             }
             let mut next = prio.order();
             if tried.contains(&next) {

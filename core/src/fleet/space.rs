@@ -291,25 +291,65 @@ pub(super) struct Hold {
     pub(super) robot: u32,
 }
 
+/// A finite hold as the table keeps it: times in `f32`, rounded outwards
+/// (so a kept hold covers at least the asked one). Its resolution is
+/// under a millisecond over the default horizon of four hours, and 8 ms
+/// at a day; the table margins are 100 ms. Half the size of a [`Hold`]:
+/// the table's cells are read at random, and the fewer cache lines they
+/// take, the faster a plan is reserved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Held {
+    t0: f32,
+    t1: f32,
+    robot: u32,
+}
+
+impl Held {
+    fn new(t0: f64, t1: f64, robot: u32) -> Self {
+        Self { t0: round_down(t0), t1: round_up(t1), robot }
+    }
+
+    fn hold(self) -> Hold {
+        Hold { t0: f64::from(self.t0), t1: f64::from(self.t1), robot: self.robot }
+    }
+}
+
+/// How far two holds may overlap and still count as apart, seconds: more
+/// than the rounding of [`Held`] over the default horizon, so a robot
+/// that follows another as closely as the table allows fits behind it
+/// whichever of the two is checked against the other. The table's margins
+/// (100 ms each side) keep the overlap well clear of a conflict.
+const OVERLAP_SLACK_S: f64 = 2e-3;
+
+/// The greatest `f32` not above `t`.
+#[expect(clippy::cast_possible_truncation, reason = "rounded down below")]
+fn round_down(t: f64) -> f32 {
+    let x = t as f32;
+    if f64::from(x) > t { x.next_down() } else { x }
+}
+
+/// The least `f32` not below `t`.
+#[expect(clippy::cast_possible_truncation, reason = "rounded up below")]
+fn round_up(t: f64) -> f32 {
+    let x = t as f32;
+    if f64::from(x) < t { x.next_up() } else { x }
+}
+
 /// The holds on one cell: finite ones sorted by start, with the longest
 /// finite duration (so those overlapping a time window are found by binary
-/// search), and those held for ever (robots parked).
+/// search), and an index into the table's lists of holds for ever (robots
+/// parked; few cells have them).
 #[derive(Debug, Clone, Default)]
 struct CellHolds {
     /// Inline up to two: a table holds hundreds of thousands of cells, most
     /// of them by one or two robots, and one allocation per cell cost more
     /// than the rest of reserving and dropping the table.
-    finite: SmallVec<[Hold; 2]>,
-    longest: f64,
+    finite: SmallVec<[Held; 2]>,
+    longest: f32,
     /// Latest end of the finite holds.
-    end: f64,
-    forever: Vec<Hold>,
-}
-
-impl CellHolds {
-    fn len(&self) -> usize {
-        self.finite.len() + self.forever.len()
-    }
+    end: f32,
+    /// Index into [`Table::forever`] (0: none).
+    forever: u32,
 }
 
 /// Who holds which cell when.
@@ -328,6 +368,8 @@ pub(super) struct Table {
     /// so covering too much is safe). Index into `busy_lists` (0: none).
     block_busy: Vec<u32>,
     busy_lists: Vec<Vec<(f64, f64)>>,
+    /// Holds for ever, per cell that has any (0: the empty list).
+    forever: Vec<Vec<Hold>>,
     /// The grid's width in cells.
     width: usize,
 }
@@ -335,7 +377,19 @@ pub(super) struct Table {
 impl Table {
     pub(super) fn new(grid: &CellGrid) -> Self {
         let blocks = grid.dims[0].div_ceil(BLOCK) * grid.dims[1].div_ceil(BLOCK);
-        Self { slot: vec![0; grid.len()], lists: vec![CellHolds::default()], block_holds: vec![0; blocks], block_busy: vec![0; blocks], busy_lists: vec![Vec::new()], width: grid.dims[0] }
+        Self { slot: vec![0; grid.len()], lists: vec![CellHolds::default()], block_holds: vec![0; blocks], block_busy: vec![0; blocks], busy_lists: vec![Vec::new()], forever: vec![Vec::new()], width: grid.dims[0] }
+    }
+
+    /// Makes this table a copy of `base` (a table of the same grid), in
+    /// the memory it has.
+    pub(super) fn copy_from(&mut self, base: &Self) {
+        debug_assert_eq!((self.slot.len(), self.width), (base.slot.len(), base.width));
+        self.slot.clone_from(&base.slot);
+        self.lists.clone_from(&base.lists);
+        self.block_holds.clone_from(&base.block_holds);
+        self.block_busy.clone_from(&base.block_busy);
+        self.busy_lists.clone_from(&base.busy_lists);
+        self.forever.clone_from(&base.forever);
     }
 
     /// Makes room for `cells` more held cells, so that filling the table
@@ -410,26 +464,33 @@ impl Table {
             self.lists.push(CellHolds::default());
         }
         let list = &mut self.lists[*slot as usize];
-        let h = Hold { t0, t1, robot };
         if t1.is_finite() {
-            let at = list.finite.partition_point(|x| x.t0 <= t0);
+            let h = Held::new(t0, t1, robot);
+            let at = list.finite.partition_point(|x| x.t0 <= h.t0);
             // A robot's consecutive edges hold a shared cell back to back:
             // one hold then covers both.
-            if let Some(prev) = at.checked_sub(1).map(|k| &mut list.finite[k])
-                && prev.robot == robot
-                && prev.t1 >= t0
-            {
-                prev.t1 = prev.t1.max(t1);
-                list.longest = list.longest.max(prev.t1 - prev.t0);
-                list.end = list.end.max(t1);
-                return;
-            }
-            list.finite.insert(at, h);
-            self.block_holds[block as usize] += 1;
-            list.longest = list.longest.max(t1 - t0);
-            list.end = list.end.max(t1);
+            let h = match at.checked_sub(1).map(|k| &mut list.finite[k]) {
+                Some(prev) if prev.robot == robot && prev.t1 >= h.t0 => {
+                    prev.t1 = prev.t1.max(h.t1);
+                    *prev
+                }
+                _ => {
+                    list.finite.insert(at, h);
+                    self.block_holds[block as usize] += 1;
+                    h
+                }
+            };
+            // In f64, rounded up: `longest` must not fall short (see `overlaps`).
+            list.longest = list.longest.max(round_up(f64::from(h.t1) - f64::from(h.t0)));
+            list.end = list.end.max(h.t1);
         } else {
-            list.forever.push(h);
+            if list.forever == 0 {
+                #[expect(clippy::cast_possible_truncation, reason = "at most one list per cell")]
+                let k = self.forever.len() as u32;
+                list.forever = k;
+                self.forever.push(Vec::new());
+            }
+            self.forever[list.forever as usize].push(Hold { t0, t1, robot });
             self.block_holds[block as usize] += 1;
         }
     }
@@ -440,19 +501,21 @@ impl Table {
     }
 
     /// The holds on `cell` by robots other than `me` that overlap the open
-    /// window `(lo, hi)`: those parked there from before `hi`, then the
-    /// finite ones.
-    fn overlaps(&self, cell: u32, me: u32, lo: f64, hi: f64) -> impl Iterator<Item = &Hold> {
+    /// window `(lo, hi)` by more than [`OVERLAP_SLACK_S`]: those parked
+    /// there from before `hi`, then the finite ones.
+    fn overlaps(&self, cell: u32, me: u32, lo: f64, hi: f64) -> impl Iterator<Item = Hold> {
         let list = &self.lists[self.slot[cell as usize] as usize];
+        let (lo, hi) = (lo + OVERLAP_SLACK_S, hi - OVERLAP_SLACK_S);
         // Most windows miss every finite hold: after the last, or before the
         // first. Holds starting before `lo - longest` end before `lo`.
-        let finite: &[Hold] = if list.finite.first().is_none_or(|h| h.t0 >= hi) || lo >= list.end {
+        let finite: &[Held] = if list.finite.first().is_none_or(|h| f64::from(h.t0) >= hi) || lo >= f64::from(list.end) {
             &[]
         } else {
-            &list.finite[list.finite.partition_point(|h| h.t0 <= lo - list.longest)..]
+            let from = lo - f64::from(list.longest);
+            &list.finite[list.finite.partition_point(|h| f64::from(h.t0) <= from)..]
         };
-        let forever = list.forever.iter().filter(move |h| h.robot != me && h.t0 < hi);
-        forever.chain(finite.iter().take_while(move |h| h.t0 < hi).filter(move |h| h.t1 > lo && h.robot != me))
+        let forever = self.forever[list.forever as usize].iter().copied().filter(move |h| h.robot != me && h.t0 < hi);
+        forever.chain(finite.iter().map(|h| h.hold()).take_while(move |h| h.t0 < hi).filter(move |h| h.t1 > lo && h.robot != me))
     }
 
     /// The latest end of the holds on `cell` by robots other than `me` that
@@ -474,11 +537,12 @@ impl Table {
             let k = self.slot[c as usize] as usize;
             if k != 0 {
                 let list = &mut self.lists[k];
-                let before = list.len();
+                let forever = &mut self.forever[list.forever as usize];
+                let before = list.finite.len() + forever.len();
                 list.finite.retain(|h| h.robot != robot);
-                list.forever.retain(|h| h.robot != robot);
+                forever.retain(|h| h.robot != robot);
                 #[expect(clippy::cast_possible_truncation, reason = "holds per cell fit u32")]
-                let gone = (before - list.len()) as u32;
+                let gone = (before - list.finite.len() - forever.len()) as u32;
                 self.block_holds[block_index(c, self.width) as usize] -= gone;
             }
         }
@@ -492,14 +556,16 @@ impl Table {
     /// same times, so the union stays short).
     pub(super) fn free_intervals(&self, cells: &[u32], me: u32, margin: f64, busy: &mut Vec<(f64, f64)>) -> Vec<(f64, f64)> {
         busy.clear();
+        // As in `overlaps`: holds apart by the slack count as apart.
+        let margin = margin - OVERLAP_SLACK_S;
         let mut merged: Vec<(f64, f64)> = Vec::new();
         let mut parked = f64::INFINITY;
         for &c in cells {
             let list = &self.lists[self.slot[c as usize] as usize];
-            for h in list.forever.iter().filter(|h| h.robot != me) {
+            for h in self.forever[list.forever as usize].iter().filter(|h| h.robot != me) {
                 parked = parked.min(h.t0 - margin);
             }
-            let mut holds = list.finite.iter().filter(|h| h.robot != me).map(|h| (h.t0 - margin, h.t1 + margin)).peekable();
+            let mut holds = list.finite.iter().filter(|h| h.robot != me).map(|h| (f64::from(h.t0) - margin, f64::from(h.t1) + margin)).peekable();
             if holds.peek().is_none() {
                 continue;
             }
@@ -594,4 +660,95 @@ pub(super) fn timed_samples(start: Pose, pieces: &[Piece], t0: f64, v: f32, rate
         }
     }
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A table over an empty 40 m x 40 m grid (no rows), and one of its cells.
+    fn table() -> (Table, u32) {
+        let g = NavGraph {
+            origin: [0.0; 3],
+            vehicle: crate::graph::VehicleProfile::differential_drive(),
+            direction: [1.0, 0.0],
+            nodes: Vec::new(),
+            edges: Vec::new(),
+            rows: Vec::new(),
+            lanes: Vec::new(),
+            bounds: [0.0, 0.0, 40.0, 40.0],
+        };
+        let grid = CellGrid::new(&g, 0.25, 2.0);
+        let cell = grid.disc_cells([20.0, 20.0])[0];
+        (Table::new(&grid), cell)
+    }
+
+    proptest! {
+        #[test]
+        fn kept_holds_cover_the_asked_times(t0 in -1e5f64..1e5, d in 0.0f64..1e4) {
+            let t1 = t0 + d;
+            let h = Held::new(t0, t1, 3).hold();
+            prop_assert!(h.t0 <= t0 && h.t1 >= t1, "{t0}..{t1} kept as {}..{}", h.t0, h.t1);
+            // Within one f32 step either side.
+            prop_assert!(t0 - h.t0 <= f64::from(f32::EPSILON) * t0.abs().max(1.0));
+            prop_assert!(h.t1 - t1 <= f64::from(f32::EPSILON) * t1.abs().max(1.0));
+        }
+
+        #[test]
+        fn a_window_touching_a_hold_meets_it_only_when_it_overlaps_past_the_slack(t0 in 0.0f64..14_400.0, d in 0.01f64..600.0, gap in -1.0f64..1.0) {
+            let (mut table, c) = table();
+            let t1 = t0 + d;
+            table.reserve(c, t0, t1, 1);
+            // A window starting `gap` after the hold ends (before, if negative).
+            let lo = t1 + gap;
+            let met = table.latest_overlap(c, 2, lo, lo + 5.0);
+            if gap >= 0.0 {
+                prop_assert!(met.is_none(), "window from {lo} meets the hold {t0}..{t1}");
+            } else if gap < -OVERLAP_SLACK_S {
+                prop_assert!(met.is_some_and(|e| e >= t1), "window from {lo} misses the hold {t0}..{t1}");
+            }
+            // The robot's own hold never counts.
+            prop_assert!(table.latest_overlap(c, 1, lo, lo + 5.0).is_none());
+            // Free intervals agree: the window's start is free exactly when nothing met it.
+            let mut busy = Vec::new();
+            let free = table.free_intervals(&[c], 2, 0.0, &mut busy);
+            let starts_free = free.iter().any(|&(a, b)| a <= lo && lo < b);
+            if gap >= 0.0 {
+                prop_assert!(starts_free, "{lo} not free around the hold {t0}..{t1}: {free:?}");
+            } else if gap < -OVERLAP_SLACK_S && lo > t0 {
+                prop_assert!(!starts_free, "{lo} free inside the hold {t0}..{t1}: {free:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_cell_s_holds_take_at_most_48_bytes() {
+        // The reason for `Held`: see there.
+        assert!(std::mem::size_of::<CellHolds>() <= 48, "{} bytes", std::mem::size_of::<CellHolds>());
+    }
+
+    #[test]
+    fn holds_for_ever_are_met_from_their_start_and_released_with_their_robot() {
+        let (mut table, c) = table();
+        table.reserve(c, 10.0, f64::INFINITY, 1);
+        table.reserve(c, 2.0, 4.0, 3);
+        assert_eq!(table.latest_overlap(c, 2, 0.0, 9.0), Some(4.0));
+        assert_eq!(table.latest_overlap(c, 2, 5.0, 9.0), None);
+        assert_eq!(table.latest_overlap(c, 2, 9.0, 11.0), Some(f64::INFINITY));
+        let mut busy = Vec::new();
+        // Holds apart by the slack count as apart: free from a slack before a hold ends.
+        let s = OVERLAP_SLACK_S;
+        assert_eq!(table.free_intervals(&[c], 2, 0.0, &mut busy), vec![(0.0, 2.0 + s), (4.0 - s, 10.0 + s)]);
+        table.release([c], 1);
+        assert_eq!(table.latest_overlap(c, 2, 9.0, 11.0), None);
+        assert_eq!(table.free_intervals(&[c], 2, 0.0, &mut busy), vec![(0.0, 2.0 + s), (4.0 - s, f64::INFINITY)]);
+        assert!(table.block_held(table_block(&table, c)));
+        table.release([c], 3);
+        assert!(!table.block_held(table_block(&table, c)));
+    }
+
+    fn table_block(table: &Table, c: u32) -> u32 {
+        block_index(c, table.width)
+    }
 }

@@ -107,6 +107,32 @@ fn a_crowded_block_conflicts_when_planned_independently_and_not_jointly() {
 }
 
 #[test]
+fn a_planner_plans_a_request_the_same_after_planning_others() {
+    // A planner keeps its last reservation table for the next plan: what
+    // the last plan held must not leak into the next.
+    let router = block(6, 12, VehicleProfile::differential_drive());
+    // Rounds until one fails, whatever the machine's speed.
+    let planner = FleetPlanner::new(&router, FleetParams { improve_s: 600.0, ..FleetParams::default() }).expect("planner");
+    let robots: Vec<RobotSpec> = [(1, 60), (4, 66), (8, 30), (13, 2), (17, 45), (21, 10)]
+        .iter()
+        .enumerate()
+        .map(|(k, &(t, g))| robot(&format!("r{k}"), behind(&router, t, Side::Right), vec![Goal::Tree { tree_id: g, side: Side::Left }]))
+        .collect();
+    let req = FleetRequest { robots: robots.clone(), moving: Vec::new() };
+    let first = planner.plan(&router, &req).expect("plan");
+    // Another request in between: fewer robots, one of them already moving.
+    let moving = MovingPlan { robot: "m".to_owned(), path: first.plans[0].path.clone() };
+    let other = FleetRequest { robots: robots[3..].to_vec(), moving: vec![moving] };
+    let between = planner.plan(&router, &other).expect("plan");
+    assert_clean(&router, &planner, &between.plans);
+    let again = planner.plan(&router, &req).expect("plan");
+    assert_eq!(again, first);
+    // And the same as a planner that never planned before.
+    let fresh = FleetPlanner::new(&router, FleetParams { improve_s: 600.0, ..FleetParams::default() }).expect("planner");
+    assert_eq!(fresh.plan(&router, &req).expect("plan"), first);
+}
+
+#[test]
 fn robots_driving_opposite_ways_along_a_headland_pass_on_two_lanes() {
     // `north` leaves corridor 2 at the east headland for corridor 5, `south`
     // leaves corridor 4 for corridor 1: their headland stretches overlap,

@@ -52,9 +52,11 @@
 //!    left; a robot planned earlier may drive through such a start after
 //!    that, and the later robot must then leave in time.
 //! 5. Repair: a robot that finds no plan is planned again with the robots
-//!    that park on its way taken out of the table, and with the robot that
-//!    first drives through its start (on a second repair of the same robot,
-//!    every robot that does), and those are planned again after it,
+//!    that park on its way taken out of the table (on the first repair its
+//!    way alone, on later ones the way crossing the fewest parked robots),
+//!    and with the robot that first drives through its start (on a second
+//!    repair of the same robot, every robot that does), and those are
+//!    planned again after it,
 //!    each keeping its old plan if that still fits round the new one. The
 //!    second kind frees a robot queued in its start aisle behind one that
 //!    waits outside the aisle's exit, when an earlier robot drives through
@@ -96,7 +98,7 @@ use crate::graph::{NodeKind, Pose};
 use crate::route::{End, Goal, RouteError, Router};
 
 pub use check::{check, CheckParams, Conflict, ConflictKind, DEFAULT_CHECK_STEP_S, DEFAULT_CHECK_TOLERANCE_M};
-use search::{Ctx, Found, Leg, LegEnd, LegStart, Searcher};
+use search::{Ctx, Found, Leg, LegEnd, LegStart, Parked, Searcher};
 use space::{CellGrid, Sweep, Table};
 
 /// Default cell of the reservation grid, metres.
@@ -828,7 +830,11 @@ impl FleetPlanner {
     }
 
     /// Repairs after a pass: each robot that found no plan is planned with
-    /// the robots that park on its way alone taken out of the table, and
+    /// the robots that park on its way alone taken out of the table (on
+    /// its later repairs, those that park on the way that crosses the
+    /// fewest parked robots: once the robots its way alone crosses have
+    /// been taken out and planned again, they or others often park on it
+    /// again, where another way is clear of all but a few), and
     /// the robots that drive through its start (the first to do so on the
     /// first repair, all of them on later ones: taking all at once
     /// replans many robots, and the first alone is usually enough), and
@@ -860,7 +866,13 @@ impl FleetPlanner {
                 left.push((j, reason));
                 continue;
             }
-            let mut blockers: Vec<usize> = planned.iter().copied().filter(|&i| found[i].as_ref().is_some_and(|f| touches(f.parked_cells(), &alone[j].route))).collect();
+            let mut blockers: Vec<usize> = if tries[j] == 1 {
+                planned.iter().copied().filter(|&i| found[i].as_ref().is_some_and(|f| touches(f.parked_cells(), &alone[j].route))).collect()
+            } else {
+                let parked = Parked::new(self.grid.len(), planned.iter().filter_map(|&i| Some((robot_id(i), found[i].as_ref()?.parked_cells()))));
+                let searcher = Searcher::new(self, inputs.router, table, robot_id(j), &inputs.req.robots[j]);
+                searcher.parked_on_clearest_way(&inputs.ctxs[j], &parked).into_iter().map(|r| r as usize).collect()
+            };
             let mut passers: Vec<(f64, usize)> = planned.iter().filter_map(|&i| Some((found[i].as_ref()?.first_pass(self, &alone[j].start)?, i))).collect();
             passers.sort_by(|a, b| a.0.total_cmp(&b.0));
             let take = if tries[j] == 1 { 1 } else { passers.len() };

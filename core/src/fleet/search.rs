@@ -76,6 +76,42 @@ impl SweepRef {
     }
 }
 
+/// Robots parked for good, by the cells they hold.
+pub(super) struct Parked {
+    /// One bit per cell of the grid: some robot parks there.
+    bits: Vec<u64>,
+    at: HashMap<u32, Vec<u32>>,
+}
+
+impl Parked {
+    /// `parked`: robot ids with the cells they park on.
+    pub(super) fn new<'c>(cells: usize, parked: impl IntoIterator<Item = (u32, &'c [u32])>) -> Self {
+        let mut bits = vec![0u64; cells.div_ceil(64)];
+        let mut at: HashMap<u32, Vec<u32>> = HashMap::new();
+        for (robot, cs) in parked {
+            for &c in cs {
+                bits[c as usize / 64] |= 1 << (c % 64);
+                at.entry(c).or_default().push(robot);
+            }
+        }
+        Self { bits, at }
+    }
+
+    /// Adds to `out` the robots parked on a cell `sweep` sweeps (each once per call).
+    fn on(&self, sweep: &Sweep, out: &mut Vec<u32>) {
+        let from = out.len();
+        for sp in &sweep.spans {
+            if self.bits[sp.cell as usize / 64] & (1 << (sp.cell % 64)) != 0 {
+                for &r in &self.at[&sp.cell] {
+                    if !out[from..].contains(&r) {
+                        out.push(r);
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// A robot's plan before it is written out.
 #[derive(Debug, Clone, PartialEq)]
 pub(super) struct Found {
@@ -180,6 +216,56 @@ impl<'a> Searcher<'a> {
     /// The contexts of a robot's legs.
     pub(super) fn contexts(&self, legs: &[Leg]) -> Result<Vec<Ctx>, String> {
         legs.iter().map(|leg| self.context(leg)).collect()
+    }
+
+    /// The robots parked on the way to the goals that crosses the fewest
+    /// of them (of those, the quickest), leg by leg, everything else in the
+    /// table aside: the robots a repair must take out for some way to be
+    /// open. A robot's way alone may cross many parked robots where a
+    /// longer one crosses one or none; taking out fewer leaves fewer to
+    /// plan again.
+    pub(super) fn parked_on_clearest_way(&self, ctxs: &[Ctx], parked: &Parked) -> Vec<u32> {
+        // A parked robot crossed costs more than any way's driving time.
+        const PARKED_COST_S: f64 = 1e6;
+        let places = self.n as usize + 2;
+        let mut out = Vec::new();
+        let mut on = Vec::new();
+        let mut motions = Vec::new();
+        for ctx in ctxs {
+            let mut dist = vec![f64::INFINITY; places];
+            let mut via: Vec<Option<(u32, Motion)>> = vec![None; places];
+            let mut heap = BinaryHeap::new();
+            dist[ctx.start_place as usize] = 0.0;
+            heap.push(Reverse((super::ordered(0.0), ctx.start_place)));
+            let mut goal = None;
+            while let Some(Reverse((_, u))) = heap.pop() {
+                if self.is_goal(ctx, u) {
+                    goal = Some(u);
+                    break;
+                }
+                self.motions_from(ctx, u, &mut motions);
+                for &m in &motions {
+                    let (sw, v, to) = self.motion(ctx, m);
+                    on.clear();
+                    parked.on(sw, &mut on);
+                    #[expect(clippy::cast_precision_loss, reason = "few robots")]
+                    let c = dist[u as usize] + on.len() as f64 * PARKED_COST_S + sw.duration(v);
+                    if c < dist[to as usize] {
+                        dist[to as usize] = c;
+                        via[to as usize] = Some((u, m));
+                        heap.push(Reverse((super::ordered(c), to)));
+                    }
+                }
+            }
+            let mut at = goal;
+            while let Some((from, m)) = at.and_then(|x| via[x as usize]) {
+                parked.on(self.motion(ctx, m).0, &mut out);
+                at = Some(from);
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        out
     }
 
     /// Plans all legs in turn.

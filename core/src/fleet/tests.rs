@@ -308,3 +308,37 @@ fn cell_lists_sort_the_same_through_the_bitmap() {
         assert_eq!(cells, want, "{len} cells");
     }
 }
+
+#[test]
+fn a_repair_takes_out_only_the_parked_robots_no_way_drives_round() {
+    // Ackermann robots loop through other aisles to reach a goal, so a
+    // robot parked in one of those aisles can be driven round (through
+    // another), while one parked on the stretch into the goal cannot.
+    let router = block(4, 10, VehicleProfile::ackermann());
+    let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+    let g = router.graph();
+    // Sent to a tree behind it in its own lane: it loops round a row.
+    let start = behind(&router, 1, Side::Left);
+    let req = FleetRequest { robots: vec![robot("a", start, vec![Goal::Tree { tree_id: 6, side: Side::Left }])], moving: Vec::new() };
+    let legs = planner.prepare(&router, &req).expect("legs");
+    let (ctxs, alone) = planner.contexts_alone(&router, &req, &legs).expect("alone");
+    let route = &alone[0].route;
+    let on_route = |n: &crate::graph::Node| planner.node_cells[n.id as usize].iter().all(|c| route.binary_search(c).is_ok());
+    let goal_node = g.access_nodes(6, Side::Left).find(|n| on_route(n)).expect("the route ends at an access point of the goal");
+    let start_corridor = goal_node.corridor_id;
+    let far = |n: &crate::graph::Node, p: Pose| (n.pose.x - p.x).hypot(n.pose.y - p.y) > 6.0;
+    // In the goal's lane, before the goal: every way into the goal passes it.
+    let into_goal = g.nodes.iter().find(|n| n.kind == NodeKind::Access && n.corridor_id == goal_node.corridor_id && on_route(n) && far(n, goal_node.pose) && far(n, start) && (n.pose.x - goal_node.pose.x) * goal_node.pose.heading.cos() + (n.pose.y - goal_node.pose.y) * goal_node.pose.heading.sin() < 0.0);
+    let into_goal = into_goal.expect("an access point before the goal in its lane");
+    // In an aisle the route only drives through.
+    let through = g.nodes.iter().find(|n| n.kind == NodeKind::Access && n.corridor_id != goal_node.corridor_id && n.corridor_id != start_corridor && on_route(n));
+    let through = through.expect("the route drives through another aisle");
+    let table = Table::new(&planner.grid);
+    let searcher = Searcher::new(&planner, &router, &table, 0, &req.robots[0]);
+    let cells = |n: &crate::graph::Node| planner.node_cells[n.id as usize].clone();
+    let (a, b) = (cells(into_goal), cells(through));
+    let parked = |v: &[(u32, &[u32])]| Parked::new(planner.grid.len(), v.iter().copied());
+    assert!(searcher.parked_on_clearest_way(&ctxs[0], &parked(&[])).is_empty());
+    assert_eq!(searcher.parked_on_clearest_way(&ctxs[0], &parked(&[(7, &b)])), Vec::<u32>::new(), "a robot parked in an aisle driven through is driven round");
+    assert_eq!(searcher.parked_on_clearest_way(&ctxs[0], &parked(&[(7, &b), (9, &a)])), vec![9], "a robot parked before the goal in its lane must be taken out");
+}

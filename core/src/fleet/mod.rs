@@ -83,8 +83,14 @@
 //! not optimal: the makespan is compared with the lower bound (every robot
 //! alone) in [`FleetPlan`]. Conflict-based search would be optimal but
 //! grows exponentially with the number of robots sharing an aisle, which
-//! in an orchard is the common case. [`check`] verifies plans independently
-//! by simulating them in time.
+//! in an orchard is the common case. Robots that park for good inside
+//! one-way aisles are the hard case for priorities: a robot parked in an
+//! aisle closes it to everyone after it, and an Ackermann robot reaches an
+//! aisle only through another one, so on a crowded block (100 Ackermann
+//! robots on the bench's 1929 trees) most ways cross parked robots and
+//! the repairs do not converge; a plan would have to schedule every
+//! parking after every pass through its aisle, jointly. [`check`]
+//! verifies plans independently by simulating them in time.
 
 mod check;
 mod search;
@@ -409,7 +415,7 @@ pub struct FleetPlanner {
 
 /// The reservation table of a planner's last plan, kept for the next.
 /// Filling a fresh table's memory (page faults) and freeing it were about
-/// a sixth of planning 20 robots; a kept table is overwritten instead. One
+/// an eighth of planning 20 robots; a kept table is overwritten instead. One
 /// table is kept; plans that run at the same time as another make their own.
 #[derive(Debug, Default)]
 struct Scratch(std::sync::Mutex<Option<Table>>);

@@ -238,7 +238,10 @@ impl<'a> Searcher<'a> {
             dist[ctx.start_place as usize] = 0.0;
             heap.push(Reverse((super::ordered(0.0), ctx.start_place)));
             let mut goal = None;
-            while let Some(Reverse((_, u))) = heap.pop() {
+            while let Some(Reverse((f, u))) = heap.pop() {
+                if f > super::ordered(dist[u as usize]) {
+                    continue;
+                }
                 if self.is_goal(ctx, u) {
                     goal = Some(u);
                     break;

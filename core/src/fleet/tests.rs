@@ -278,7 +278,7 @@ fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
         assert_clean(&router, &planner, &plan.plans);
         if seed == 107 {
             assert_eq!(plan.attempts, 1, "seed {seed}: the first order's repairs should find the plan");
-            // The first plan's makespan is 1.53 times its bound; the rounds take it to 1.27.
+            // The first plan's makespan is 1.53 times its bound; the rounds take it to 1.33.
             assert!(plan.improve_rounds >= 1 && plan.makespan_s < plan.first_makespan_s - 60.0, "seed {seed}: {} rounds, makespan {:.0} s from {:.0} s", plan.improve_rounds, plan.makespan_s, plan.first_makespan_s);
             assert!(plan.makespan_s < 1.35 * plan.lower_bound_makespan_s, "seed {seed}: makespan {:.0} s, bound {:.0} s", plan.makespan_s, plan.lower_bound_makespan_s);
             let alone = planner.independent(&router, &req).expect("independent");

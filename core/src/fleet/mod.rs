@@ -71,7 +71,10 @@
 //!    with the robots its plan alone would meet taken out; they are
 //!    planned again after it (old plans kept where they fit, repairs as in
 //!    step 5). A round is kept only if every robot has a plan and the
-//!    makespan fell; the first round that fails ends it, and so does
+//!    makespan fell; a round that fails is tried once more with the robots
+//!    that then arrived too late or found no plan taken out too, planned
+//!    right after the last robot; the first round that fails twice ends
+//!    it, and so does
 //!    [`FleetParams::improve_s`]. Robots planned late in a crowded table
 //!    wait longest, and the last to arrive is often one a repair planned
 //!    again late; planned first, it mostly drives as if alone.
@@ -925,9 +928,11 @@ impl FleetPlanner {
     /// they still fit), and any that then find no plan are repaired as in
     /// [`FleetPlanner::repair`]. The round is kept if every robot has a
     /// plan and the makespan fell by [`IMPROVE_MIN_S`]; otherwise the
-    /// plans are put back as they were and improvement stops (only the
-    /// last robot can lower the makespan). Every plan in the table stays
-    /// clear of the others throughout.
+    /// plans are put back as they were and the round is tried once more,
+    /// with the robots that arrived too late or found no plan taken out as
+    /// well and planned right after the last robot. If that fails too,
+    /// improvement stops (only the last robot can lower the makespan).
+    /// Every plan in the table stays clear of the others throughout.
     fn improve(&self, inputs: &Inputs<'_>, table: &mut Table, found: &mut Vec<Option<Found>>, planned: &mut Vec<usize>, out_of_time: &dyn Fn() -> bool) -> u32 {
         let (alone, start_cells) = (inputs.alone, inputs.start_cells);
         let n = found.len();
@@ -950,38 +955,53 @@ impl FleetPlanner {
             if before <= bound * IMPROVE_NEAR {
                 return kept;
             }
-            // What to put back if the round fails: the plans (the table is
-            // mended from them; a copy of it costs more than the round).
-            let saved = (found.clone(), planned.clone());
             // Every robot planned again must arrive before this, or the
             // round is lost anyway.
             let deadline = before - IMPROVE_MIN_S;
             let met = alone[last].found.meets(table, robot_id(last), self);
-            let mut group = vec![last];
-            group.extend(planned.iter().copied().filter(|&i| i != last && met.binary_search(&robot_id(i)).is_ok()));
-            let taken = self.take_out(inputs, table, found, &group);
-            planned.retain(|i| !group.contains(i));
-            let mut failed = Vec::new();
-            for (k, (i, old)) in taken.into_iter().enumerate() {
-                // The last robot is searched again (its old plan fits, by
-                // definition); the others keep theirs where they can.
-                let again = if over() {
-                    Err(OUT_OF_TIME.to_owned())
-                } else if k == 0 {
-                    self.search(inputs, table, i, deadline)
-                } else {
-                    self.again(inputs, table, i, old, deadline)
-                };
-                match again {
-                    Ok(f) => {
-                        self.put_in(start_cells, table, found, i, f);
-                        planned.push(i);
-                    }
-                    Err(reason) => failed.push((i, reason)),
+            // A second try, if the first fails, also takes out the robots
+            // that then arrived too late or found no plan, and plans them
+            // right after the last robot: squeezed by its new plan, they
+            // now go before the robots it meets.
+            let mut extra: Vec<usize> = Vec::new();
+            let mut done = false;
+            for attempt in 0..2 {
+                if attempt == 1 && extra.is_empty() {
+                    break;
                 }
-            }
-            let left = if failed.is_empty() { failed } else { self.repair(inputs, table, found, planned, failed, deadline, &over) };
-            if !left.is_empty() || latest_arrival(found) > deadline {
+                // What to put back if the round fails: the plans (the table is
+                // mended from them; a copy of it costs more than the round).
+                let saved = (found.clone(), planned.clone());
+                let mut group = vec![last];
+                group.extend(extra.iter().copied().filter(|&i| i != last && found[i].is_some()));
+                group.extend(planned.iter().copied().filter(|&i| i != last && !extra.contains(&i) && met.binary_search(&robot_id(i)).is_ok()));
+                let taken = self.take_out(inputs, table, found, &group);
+                planned.retain(|i| !group.contains(i));
+                let mut failed = Vec::new();
+                for (k, (i, old)) in taken.into_iter().enumerate() {
+                    // The last robot is searched again (its old plan fits, by
+                    // definition); the others keep theirs where they can.
+                    let again = if over() {
+                        Err(OUT_OF_TIME.to_owned())
+                    } else if k == 0 {
+                        self.search(inputs, table, i, deadline)
+                    } else {
+                        self.again(inputs, table, i, old, deadline)
+                    };
+                    match again {
+                        Ok(f) => {
+                            self.put_in(start_cells, table, found, i, f);
+                            planned.push(i);
+                        }
+                        Err(reason) => failed.push((i, reason)),
+                    }
+                }
+                let left = if failed.is_empty() { failed } else { self.repair(inputs, table, found, planned, failed, deadline, &over) };
+                if left.is_empty() && latest_arrival(found) <= deadline {
+                    done = true;
+                    break;
+                }
+                extra = (0..n).filter(|&i| i != last && found[i].as_ref().is_none_or(|f| f.arrival() > deadline)).collect();
                 let changed: Vec<usize> = (0..n).filter(|&i| found[i] != saved.0[i]).collect();
                 for &i in &changed {
                     if let Some(f) = &found[i] {
@@ -995,6 +1015,11 @@ impl FleetPlanner {
                         f.reserve(table, robot_id(i), self);
                     }
                 }
+                if over() {
+                    break;
+                }
+            }
+            if !done {
                 return kept;
             }
             kept += 1;

@@ -266,11 +266,12 @@ fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
     // first order succeeds. In seed
     // 110 two robots queued behind others in their start aisles must leave
     // before an earlier robot drives through their starts; no order found
-    // a plan until the repair took that robot out as well. The improvement
+    // a plan until the repair took that robot out as well. Seed 113 shows
+    // the second tries of failed improvement rounds. The improvement
     // budget is generous too, so its rounds end only when one fails or the
     // makespan nears its bound: the same rounds on every machine.
     let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 600.0, improve_s: 600.0, ..FleetParams::default() }).expect("planner");
-    for seed in [107, 110] {
+    for seed in [107, 110, 113] {
         let req = crate::synth::random_fleet(&router, planner.min_spacing_m() + 0.1, 100, seed);
         assert_eq!(req.robots.len(), 100);
         let plan = planner.plan(&router, &req).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
@@ -283,6 +284,12 @@ fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
             assert!(plan.makespan_s < 1.35 * plan.lower_bound_makespan_s, "seed {seed}: makespan {:.0} s, bound {:.0} s", plan.makespan_s, plan.lower_bound_makespan_s);
             let alone = planner.independent(&router, &req).expect("independent");
             assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "independent routes of 100 robots should conflict");
+        }
+        if seed == 113 {
+            // A failed round is tried again with the robots that came out
+            // too late planned right after the last one: 1.24 times the
+            // bound without those second tries, 1.11 with them.
+            assert!(plan.makespan_s < 1.2 * plan.lower_bound_makespan_s, "seed {seed}: makespan {:.0} s, bound {:.0} s after {} rounds", plan.makespan_s, plan.lower_bound_makespan_s, plan.improve_rounds);
         }
     }
 }

@@ -1,0 +1,58 @@
+//! Fleet probe: plans fleets of robots on the fleet bench's graph (the
+//! 215 m block of 1929 trees) for several `random_fleet` seeds, one after
+//! the other, and prints per fleet the plan time, the priority orders, the
+//! first plan's and the final makespan over its bound, the rounds kept,
+//! the sum of times over its bound, the waits and the checker's conflicts.
+//! The README's makespans over twelve fleets come from it.
+//!
+//! `cargo run --release -p orchard-core --example fleet_probe -- diff 100 107,108,109,110,111,112,113,114,115,116,1,2,3`
+//!
+//! Arguments: `diff` or `ack` (the vehicle), the number of robots, the
+//! seeds (comma-separated; default 7 + the number of robots, the bench's).
+//! Environment: `IMPROVE` (`improve_s`, default the planner's), `ATTEMPTS` (most
+//! priority orders, default 8), `REPS` (plans per fleet), `NOCHECK` (skip
+//! the checker), `TOP` (print the six robots arriving last). The time
+//! budget is 120 s.
+
+use std::time::Instant;
+use orchard_core::fleet::{check, CheckParams, FleetParams, FleetPlanner};
+use orchard_core::graph::{GraphParams, VehicleProfile};
+use orchard_core::route::Router;
+use orchard_core::rows::RowParams;
+use orchard_core::synth::{generate_scene, random_fleet, Family, SceneParams};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let vehicle = if args.get(1).map(String::as_str) == Some("ack") { VehicleProfile::ackermann() } else { VehicleProfile::differential_drive() };
+    let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(20);
+    let seeds: Vec<u64> = args.get(3).map(|s| s.split(',').map(|x| x.parse().expect("seeds: comma-separated integers")).collect()).unwrap_or(vec![7 + n as u64]);
+    let attempts: u32 = std::env::var("ATTEMPTS").ok().and_then(|s| s.parse().ok()).unwrap_or(8);
+    let scene = generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, 11) }).expect("scene");
+    let nav = scene.truth_nav(0.1, &RowParams::default(), &GraphParams { vehicle, ..GraphParams::default() }).expect("graph");
+    let router = Router::new(nav.graph);
+    let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 120.0, max_attempts: attempts, improve_s: std::env::var("IMPROVE").ok().and_then(|s| s.parse().ok()).unwrap_or(FleetParams::default().improve_s), ..FleetParams::default() }).expect("planner");
+    let reps: usize = std::env::var("REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
+    for seed in seeds {
+        let req = random_fleet(&router, planner.min_spacing_m() + 0.1, n, seed);
+        for _ in 0..reps {
+            let t = Instant::now();
+            match planner.plan(&router, &req) {
+                Ok(plan) => {
+                    let el = t.elapsed().as_secs_f64();
+                    let conflicts = if std::env::var_os("NOCHECK").is_some() { Vec::new() } else { check(router.graph(), &plan.plans, &CheckParams::new(planner.separation_m())) };
+                    if std::env::var_os("TOP").is_some() {
+                        let mut v: Vec<_> = plan.plans.iter().collect();
+                        v.sort_by(|a, b| b.arrival_s.total_cmp(&a.arrival_s));
+                        for p in v.iter().take(6) {
+                            let pos = plan.order.iter().position(|r| r == &p.robot).expect("every robot is in the order");
+                            println!("  {} arrives {:.0} s, alone {:.0} s, waits {:.0} s in {} waits, order {pos}", p.robot, p.arrival_s, p.independent_s, p.wait_s, p.waits.len());
+                        }
+                        println!("  bound {:.0}", plan.lower_bound_makespan_s);
+                    }
+                    println!("n {n} seed {seed}: {:.3} s, {} orders, first {:.3} rounds {}, makespan ratio {:.3}, sum ratio {:.3}, waits {:.0} s, conflicts {}", el, plan.attempts, plan.first_makespan_s / plan.lower_bound_makespan_s, plan.improve_rounds, plan.makespan_s / plan.lower_bound_makespan_s, plan.sum_of_times_s / plan.lower_bound_sum_s, plan.total_wait_s, conflicts.len());
+                }
+                Err(e) => println!("n {n} seed {seed}: no plan after {:.3} s: {e}", t.elapsed().as_secs_f64()),
+            }
+        }
+    }
+}

@@ -934,7 +934,7 @@ impl FleetPlanner {
     /// improvement stops (only the last robot can lower the makespan).
     /// Every plan in the table stays clear of the others throughout.
     fn improve(&self, inputs: &Inputs<'_>, table: &mut Table, found: &mut Vec<Option<Found>>, planned: &mut Vec<usize>, out_of_time: &dyn Fn() -> bool) -> u32 {
-        let (alone, start_cells) = (inputs.alone, inputs.start_cells);
+        let alone = inputs.alone;
         let n = found.len();
         let arrival = |f: &Option<Found>| f.as_ref().map_or(0.0, Found::arrival);
         // No robot arrives before it would alone; the last of those is a
@@ -959,72 +959,93 @@ impl FleetPlanner {
             // round is lost anyway.
             let deadline = before - IMPROVE_MIN_S;
             let met = alone[last].found.meets(table, robot_id(last), self);
-            // A second try, if the first fails, also takes out the robots
-            // that then arrived too late or found no plan, and plans them
-            // right after the last robot: squeezed by its new plan, they
-            // now go before the robots it meets.
-            let mut extra: Vec<usize> = Vec::new();
-            let mut done = false;
-            for attempt in 0..2 {
-                if attempt == 1 && extra.is_empty() {
-                    break;
-                }
-                // What to put back if the round fails: the plans (the table is
-                // mended from them; a copy of it costs more than the round).
-                let saved = (found.clone(), planned.clone());
-                let mut group = vec![last];
-                group.extend(extra.iter().copied().filter(|&i| i != last && found[i].is_some()));
-                group.extend(planned.iter().copied().filter(|&i| i != last && !extra.contains(&i) && met.binary_search(&robot_id(i)).is_ok()));
-                let taken = self.take_out(inputs, table, found, &group);
-                planned.retain(|i| !group.contains(i));
-                let mut failed = Vec::new();
-                for (k, (i, old)) in taken.into_iter().enumerate() {
-                    // The last robot is searched again (its old plan fits, by
-                    // definition); the others keep theirs where they can.
-                    let again = if over() {
-                        Err(OUT_OF_TIME.to_owned())
-                    } else if k == 0 {
-                        self.search(inputs, table, i, deadline)
-                    } else {
-                        self.again(inputs, table, i, old, deadline)
-                    };
-                    match again {
-                        Ok(f) => {
-                            self.put_in(start_cells, table, found, i, f);
-                            planned.push(i);
-                        }
-                        Err(reason) => failed.push((i, reason)),
-                    }
-                }
-                let left = if failed.is_empty() { failed } else { self.repair(inputs, table, found, planned, failed, deadline, &over) };
-                if left.is_empty() && latest_arrival(found) <= deadline {
-                    done = true;
-                    break;
-                }
-                extra = (0..n).filter(|&i| i != last && found[i].as_ref().is_none_or(|f| f.arrival() > deadline)).collect();
-                let changed: Vec<usize> = (0..n).filter(|&i| found[i] != saved.0[i]).collect();
-                for &i in &changed {
-                    if let Some(f) = &found[i] {
-                        table.release(f.cells(self), robot_id(i));
-                    }
-                    table.release(start_cells[i].iter().copied(), robot_id(i));
-                }
-                (*found, *planned) = saved;
-                for &i in &changed {
-                    if let Some(f) = &found[i] {
-                        f.reserve(table, robot_id(i), self);
-                    }
-                }
-                if over() {
-                    break;
-                }
+            let mut group = vec![last];
+            group.extend(planned.iter().copied().filter(|&i| i != last && met.binary_search(&robot_id(i)).is_ok()));
+            let mut tried = self.try_round(inputs, table, found, planned, &group, deadline, &over);
+            // A second try takes out the robots that then arrived too late
+            // or found no plan as well, and plans them right after the last
+            // robot: squeezed by its new plan, they now go before the
+            // robots it meets.
+            if let Err(late) = &tried
+                && !late.is_empty()
+                && !over()
+            {
+                let mut second = vec![last];
+                second.extend(late.iter().copied());
+                second.extend(group[1..].iter().copied().filter(|i| !late.contains(i)));
+                tried = self.try_round(inputs, table, found, planned, &second, deadline, &over);
             }
-            if !done {
+            if tried.is_err() {
                 return kept;
             }
             kept += 1;
         }
         kept
+    }
+
+    /// One try of an improvement round: the robots of `group` (the last
+    /// robot first) taken out and planned again after one another, each
+    /// to arrive by `deadline`: the last robot searched again, the others
+    /// keeping their plans where they fit, and repaired if they find none.
+    /// Kept if every robot has a plan arriving by `deadline`; otherwise the
+    /// plans are put back as they were (only the plans that changed are
+    /// released and reserved again; a copy of the table costs more than
+    /// the round), and the robots other than the last that arrived too
+    /// late or found no plan are returned.
+    #[expect(clippy::too_many_arguments, reason = "private; the planner's state for one round")]
+    fn try_round(
+        &self,
+        inputs: &Inputs<'_>,
+        table: &mut Table,
+        found: &mut Vec<Option<Found>>,
+        planned: &mut Vec<usize>,
+        group: &[usize],
+        deadline: f64,
+        over: &dyn Fn() -> bool,
+    ) -> Result<(), Vec<usize>> {
+        let start_cells = inputs.start_cells;
+        let n = found.len();
+        let saved = (found.clone(), planned.clone());
+        let taken = self.take_out(inputs, table, found, group);
+        planned.retain(|i| !group.contains(i));
+        let mut failed = Vec::new();
+        for (k, (i, old)) in taken.into_iter().enumerate() {
+            // The last robot is searched again (its old plan fits, by
+            // definition); the others keep theirs where they can.
+            let again = if over() {
+                Err(OUT_OF_TIME.to_owned())
+            } else if k == 0 {
+                self.search(inputs, table, i, deadline)
+            } else {
+                self.again(inputs, table, i, old, deadline)
+            };
+            match again {
+                Ok(f) => {
+                    self.put_in(start_cells, table, found, i, f);
+                    planned.push(i);
+                }
+                Err(reason) => failed.push((i, reason)),
+            }
+        }
+        let left = if failed.is_empty() { failed } else { self.repair(inputs, table, found, planned, failed, deadline, over) };
+        if left.is_empty() && latest_arrival(found) <= deadline {
+            return Ok(());
+        }
+        let late: Vec<usize> = (0..n).filter(|&i| i != group[0] && found[i].as_ref().is_none_or(|f| f.arrival() > deadline)).collect();
+        let changed: Vec<usize> = (0..n).filter(|&i| found[i] != saved.0[i]).collect();
+        for &i in &changed {
+            if let Some(f) = &found[i] {
+                table.release(f.cells(self), robot_id(i));
+            }
+            table.release(start_cells[i].iter().copied(), robot_id(i));
+        }
+        (*found, *planned) = saved;
+        for &i in &changed {
+            if let Some(f) = &found[i] {
+                f.reserve(table, robot_id(i), self);
+            }
+        }
+        Err(late)
     }
 
     /// When a robot that leaves its start within [`START_SLACK_S`] of its

@@ -11,8 +11,10 @@
 //! seeds (comma-separated; default 7 + the number of robots, the bench's).
 //! Environment: `IMPROVE` (`improve_s`, default the planner's), `ATTEMPTS` (most
 //! priority orders, default 8), `REPS` (plans per fleet), `NOCHECK` (skip
-//! the checker), `TOP` (print the six robots arriving last). The time
-//! budget is 120 s.
+//! the checker), `TOP` (print the six robots arriving last; with `WAITS`,
+//! also their starts, goals and waits over 20 s), `CELL` (`cell_m`),
+//! `SPACING` (the fleet's least spacing, metres; default the planner's
+//! least plus 0.1 m). The time budget is 120 s.
 
 use std::time::Instant;
 use orchard_core::fleet::{check, CheckParams, FleetParams, FleetPlanner};
@@ -30,10 +32,11 @@ fn main() {
     let scene = generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, 11) }).expect("scene");
     let nav = scene.truth_nav(0.1, &RowParams::default(), &GraphParams { vehicle, ..GraphParams::default() }).expect("graph");
     let router = Router::new(nav.graph);
-    let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 120.0, max_attempts: attempts, improve_s: std::env::var("IMPROVE").ok().and_then(|s| s.parse().ok()).unwrap_or(FleetParams::default().improve_s), ..FleetParams::default() }).expect("planner");
+    let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 120.0, max_attempts: attempts, cell_m: std::env::var("CELL").ok().and_then(|s| s.parse().ok()).unwrap_or(FleetParams::default().cell_m), improve_s: std::env::var("IMPROVE").ok().and_then(|s| s.parse().ok()).unwrap_or(FleetParams::default().improve_s), ..FleetParams::default() }).expect("planner");
     let reps: usize = std::env::var("REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
     for seed in seeds {
-        let req = random_fleet(&router, planner.min_spacing_m() + 0.1, n, seed);
+        let spacing = std::env::var("SPACING").ok().and_then(|s| s.parse().ok()).unwrap_or(planner.min_spacing_m() + 0.1);
+        let req = random_fleet(&router, spacing, n, seed);
         for _ in 0..reps {
             let t = Instant::now();
             match planner.plan(&router, &req) {
@@ -46,6 +49,13 @@ fn main() {
                         for p in v.iter().take(6) {
                             let pos = plan.order.iter().position(|r| r == &p.robot).expect("every robot is in the order");
                             println!("  {} arrives {:.0} s, alone {:.0} s, waits {:.0} s in {} waits, order {pos}", p.robot, p.arrival_s, p.independent_s, p.wait_s, p.waits.len());
+                            if std::env::var_os("WAITS").is_some() {
+                                let r = req.robots.iter().find(|r| r.id == p.robot).expect("robot");
+                                println!("    start ({:.1}, {:.1}) goal {:?} length {:.0} m", r.start.x, r.start.y, r.goals, p.length_m);
+                                for w in p.waits.iter().filter(|w| w.until_s - w.from_s > 20.0) {
+                                    println!("    wait at ({:.1}, {:.1}) {:.0}-{:.0} s", w.pose.x, w.pose.y, w.from_s, w.until_s);
+                                }
+                            }
                         }
                         println!("  bound {:.0}", plan.lower_bound_makespan_s);
                     }

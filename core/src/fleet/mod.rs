@@ -47,7 +47,9 @@
 //!    after it (in one aisle, the deepest goal is reached first); one
 //!    parking anywhere else on another's way comes after it where the
 //!    rules allow, waiting for it to pass rather than sending it round, and
-//!    so does one whose way passes another's start. Ties by longer routes
+//!    so does one whose way passes another's start, unless it is critical
+//!    (its lone arrival within a fifth of the makespan's bound): critical
+//!    robots go first wherever the hard rules allow. Ties by longer routes
 //!    first. Robots not yet planned hold their starts until they could have
 //!    left; a robot planned earlier may drive through such a start after
 //!    that, and the later robot must then leave in time.
@@ -138,6 +140,11 @@ pub const MAX_MOVING_POSES: usize = 100_000;
 pub const MAX_GOALS: usize = 64;
 /// How soon after its earliest start a robot not yet planned is taken to leave, seconds.
 const START_SLACK_S: f64 = 1.0;
+/// A robot whose lone arrival is at least this share of the latest lone
+/// arrival (the makespan's bound) is critical: its slack before the bound
+/// is under a fifth of the bound, so it cannot wait long without raising
+/// the makespan. See `Priorities`.
+const CRITICAL_SHARE: f64 = 0.8;
 /// Most repairs of one robot in one priority order (see `FleetPlanner::repair`).
 const MAX_REPAIRS: u32 = 3;
 /// Why a robot has no plan when the time budget ran out before its search.
@@ -1167,6 +1174,17 @@ struct Alone {
 /// - Learnt: when a robot finds no plan, it goes before each robot planned
 ///   ahead of it that parks on its way alone; robots with no such blocker
 ///   gain rank instead.
+/// - Critical robots (lone arrival at least [`CRITICAL_SHARE`] of the
+///   latest) go before the robots that are not, wherever the hard and
+///   learnt rules allow, breaking the soft rules that would put them after
+///   those: a soft rule makes a robot wait for others to pass, which a
+///   robot with a long route cannot afford. Between critical robots the
+///   soft rules hold. Over thirty
+///   fleets of 100 differential-drive robots on the fleet bench's block
+///   (`fleet_probe`, seeds 1-30, default budget), the median makespan fell
+///   from 1.274 to 1.229 times its bound and fleets within 25% of it went
+///   from 11 to 16 (20 fleets better, 8 worse); the sum of times rose from
+///   1.454 to 1.502 times its bound.
 ///
 /// Otherwise robots standing on others' ways add no rule: a robot planned
 /// later must leave its start before an earlier one drives through it.
@@ -1179,6 +1197,8 @@ struct Priorities {
     bumps: Vec<u32>,
     /// Independent times, as order keys.
     time: Vec<i64>,
+    /// Robots whose independent arrival is near the makespan bound.
+    critical: Vec<bool>,
 }
 
 impl Priorities {
@@ -1194,11 +1214,22 @@ impl Priorities {
                 }
             }
         }
+        let times: Vec<f64> = alone.iter().map(|a| a.plan.total_time_s).collect();
+        let arrivals: Vec<f64> = alone.iter().map(|a| a.found.arrival()).collect();
+        Self::with_rules(after, soft_after, &times, &arrivals)
+    }
+
+    /// From the rules (`after[j]`, `soft_after[j]`: the robots that must,
+    /// or should, come after `j`) and every robot's independent time and
+    /// arrival.
+    fn with_rules(after: Vec<Vec<usize>>, soft_after: Vec<Vec<usize>>, times: &[f64], arrivals: &[f64]) -> Self {
+        let bound = arrivals.iter().copied().fold(0.0, f64::max);
         Self {
             after,
             soft_after,
-            bumps: vec![0; n],
-            time: alone.iter().map(|a| ordered(a.plan.total_time_s)).collect(),
+            bumps: vec![0; times.len()],
+            time: times.iter().map(|&t| ordered(t)).collect(),
+            critical: arrivals.iter().map(|&a| a >= CRITICAL_SHARE * bound).collect(),
         }
     }
 
@@ -1218,9 +1249,9 @@ impl Priorities {
     }
 
     /// Kahn's order on the hard and learnt rules. Among robots free to go,
-    /// the fewest soft rules broken first, then the most often bumped, then
-    /// the longer independent time; a cycle is broken at the robot with the
-    /// fewest rules left against it.
+    /// critical robots first, then the fewest soft rules broken, then the
+    /// most often bumped, then the longer independent time; a cycle is
+    /// broken at the robot with the fewest rules left against it.
     fn order(&self) -> Vec<usize> {
         let n = self.after.len();
         let mut indeg = vec![0usize; n];
@@ -1235,7 +1266,7 @@ impl Priorities {
                 soft[i] += 1;
             }
         }
-        let key = |i: usize, indeg: &[usize], soft: &[usize]| (indeg[i], soft[i], std::cmp::Reverse(self.bumps[i]), std::cmp::Reverse(self.time[i]), i);
+        let key = |i: usize, indeg: &[usize], soft: &[usize]| (indeg[i], !self.critical[i], soft[i], std::cmp::Reverse(self.bumps[i]), std::cmp::Reverse(self.time[i]), i);
         let mut done = vec![false; n];
         let mut order = Vec::with_capacity(n);
         while order.len() < n {

@@ -266,8 +266,9 @@ fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
     // first order succeeds. In seed
     // 110 two robots queued behind others in their start aisles must leave
     // before an earlier robot drives through their starts; no order found
-    // a plan until the repair took that robot out as well. Seed 113 shows
-    // the second tries of failed improvement rounds. The improvement
+    // a plan until the repair took that robot out as well. Its improvement
+    // rounds fail at the first try and succeed at the second. Seed 113
+    // shows rounds that succeed at the first. The improvement
     // budget is generous too, so its rounds end only when one fails or the
     // makespan nears its bound: the same rounds on every machine.
     let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 600.0, improve_s: 600.0, ..FleetParams::default() }).expect("planner");
@@ -277,19 +278,24 @@ fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
         let plan = planner.plan(&router, &req).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
         assert_eq!(plan.plans.len(), 100);
         assert_clean(&router, &planner, &plan.plans);
+        let (makespan, first, bound) = (plan.makespan_s, plan.first_makespan_s, plan.lower_bound_makespan_s);
+        let rounds = plan.improve_rounds;
         if seed == 107 {
             assert_eq!(plan.attempts, 1, "seed {seed}: the first order's repairs should find the plan");
-            // The first plan's makespan is 1.53 times its bound; the rounds take it to 1.33.
-            assert!(plan.improve_rounds >= 1 && plan.makespan_s < plan.first_makespan_s - 60.0, "seed {seed}: {} rounds, makespan {:.0} s from {:.0} s", plan.improve_rounds, plan.makespan_s, plan.first_makespan_s);
-            assert!(plan.makespan_s < 1.35 * plan.lower_bound_makespan_s, "seed {seed}: makespan {:.0} s, bound {:.0} s", plan.makespan_s, plan.lower_bound_makespan_s);
+            // 1.233 times the bound at the first plan (1.532 before
+            // critical robots went first), 1.212 after the rounds.
+            assert!(makespan < 1.25 * bound, "seed {seed}: makespan {makespan:.0} s, bound {bound:.0} s");
             let alone = planner.independent(&router, &req).expect("independent");
             assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "independent routes of 100 robots should conflict");
         }
+        if seed == 110 {
+            // From 1.686 times the bound to 1.446; without the second tries
+            // no round is kept.
+            assert!(rounds >= 1 && makespan < first - 100.0, "seed {seed}: {rounds} rounds, makespan {makespan:.0} s from {first:.0} s");
+        }
         if seed == 113 {
-            // A failed round is tried again with the robots that came out
-            // too late planned right after the last one: 1.24 times the
-            // bound without those second tries, 1.11 with them.
-            assert!(plan.makespan_s < 1.2 * plan.lower_bound_makespan_s, "seed {seed}: makespan {:.0} s, bound {:.0} s after {} rounds", plan.makespan_s, plan.lower_bound_makespan_s, plan.improve_rounds);
+            // From 1.234 times the bound to 1.115 in 4 rounds.
+            assert!(makespan < first - 60.0 && makespan < 1.2 * bound, "seed {seed}: makespan {makespan:.0} s from {first:.0} s, bound {bound:.0} s after {rounds} rounds");
         }
     }
 }
@@ -348,4 +354,28 @@ fn a_repair_takes_out_only_the_parked_robots_no_way_drives_round() {
     assert!(searcher.parked_on_clearest_way(&ctxs[0], &parked(&[])).is_empty());
     assert_eq!(searcher.parked_on_clearest_way(&ctxs[0], &parked(&[(7, &b)])), Vec::<u32>::new(), "a robot parked in an aisle driven through is driven round");
     assert_eq!(searcher.parked_on_clearest_way(&ctxs[0], &parked(&[(7, &b), (9, &a)])), vec![9], "a robot parked before the goal in its lane must be taken out");
+}
+
+#[test]
+fn critical_robots_break_soft_rules_but_not_hard_ones() {
+    // Robot 1 parks on robot 0's way (a soft rule: it should come after
+    // robot 0). Robot 2 has the shortest route and no rules.
+    let soft = vec![vec![1], vec![], vec![]];
+    let none = || vec![Vec::new(); 3];
+    // Robot 2 alone is critical; robots 0 and 1 are not, and the soft rule
+    // holds although robot 1's route is the longer.
+    let p = Priorities::with_rules(none(), soft.clone(), &[200.0, 250.0, 500.0], &[200.0, 250.0, 500.0]);
+    assert_eq!(p.order(), vec![2, 0, 1]);
+    // Robot 1's route is the longest and robot 0's within a fifth of it:
+    // between two critical robots the soft rule holds.
+    let p = Priorities::with_rules(none(), soft.clone(), &[450.0, 500.0, 100.0], &[450.0, 500.0, 100.0]);
+    assert_eq!(p.order(), vec![0, 1, 2]);
+    // Robot 1 critical, robot 0 not: robot 1 breaks the soft rule and goes
+    // before every other robot.
+    let p = Priorities::with_rules(none(), soft.clone(), &[350.0, 500.0, 360.0], &[350.0, 500.0, 360.0]);
+    assert_eq!(p.order(), vec![1, 2, 0]);
+    // A hard rule (robot 1 parks on the stretch into robot 0's goal) still
+    // holds for a critical robot, which then goes next.
+    let p = Priorities::with_rules(vec![vec![1], vec![], vec![]], none(), &[370.0, 500.0, 360.0], &[370.0, 500.0, 360.0]);
+    assert_eq!(p.order(), vec![0, 1, 2]);
 }

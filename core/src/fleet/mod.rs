@@ -1184,7 +1184,11 @@ struct Alone {
 ///   (`fleet_probe`, seeds 1-30, default budget), the median makespan fell
 ///   from 1.274 to 1.229 times its bound and fleets within 25% of it went
 ///   from 11 to 16 (20 fleets better, 8 worse); the sum of times rose from
-///   1.454 to 1.502 times its bound.
+///   1.454 to 1.502 times its bound. Over 24 fleets of 20 Ackermann robots
+///   the first plans' median makespan fell from 1.082 to 1.000 times the
+///   bound. Letting critical robots break only the rules about passing
+///   starts, or only those about parking on ways, did worse (1.292 and
+///   1.406 on the thirty, with fleets left without a plan).
 ///
 /// Otherwise robots standing on others' ways add no rule: a robot planned
 /// later must leave its start before an earlier one drives through it.

@@ -28,14 +28,15 @@ fn main() {
     let vehicle = if args.get(1).map(String::as_str) == Some("ack") { VehicleProfile::ackermann() } else { VehicleProfile::differential_drive() };
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(20);
     let seeds: Vec<u64> = args.get(3).map(|s| s.split(',').map(|x| x.parse().expect("seeds: comma-separated integers")).collect()).unwrap_or(vec![7 + n as u64]);
-    let attempts: u32 = std::env::var("ATTEMPTS").ok().and_then(|s| s.parse().ok()).unwrap_or(8);
+    let attempts: u32 = env_or("ATTEMPTS", 8);
     let scene = generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, 11) }).expect("scene");
     let nav = scene.truth_nav(0.1, &RowParams::default(), &GraphParams { vehicle, ..GraphParams::default() }).expect("graph");
     let router = Router::new(nav.graph);
-    let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 120.0, max_attempts: attempts, cell_m: std::env::var("CELL").ok().and_then(|s| s.parse().ok()).unwrap_or(FleetParams::default().cell_m), improve_s: std::env::var("IMPROVE").ok().and_then(|s| s.parse().ok()).unwrap_or(FleetParams::default().improve_s), ..FleetParams::default() }).expect("planner");
-    let reps: usize = std::env::var("REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
+    let defaults = FleetParams::default();
+    let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 120.0, max_attempts: attempts, cell_m: env_or("CELL", defaults.cell_m), improve_s: env_or("IMPROVE", defaults.improve_s), ..defaults }).expect("planner");
+    let reps: usize = env_or("REPS", 1);
     for seed in seeds {
-        let spacing = std::env::var("SPACING").ok().and_then(|s| s.parse().ok()).unwrap_or(planner.min_spacing_m() + 0.1);
+        let spacing = env_or("SPACING", planner.min_spacing_m() + 0.1);
         let req = random_fleet(&router, spacing, n, seed);
         for _ in 0..reps {
             let t = Instant::now();
@@ -65,4 +66,9 @@ fn main() {
             }
         }
     }
+}
+
+/// The environment variable `name` parsed, or `default` if unset or unparsable.
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name).ok().and_then(|s| s.parse().ok()).unwrap_or(default)
 }

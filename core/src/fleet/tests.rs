@@ -372,7 +372,7 @@ fn critical_robots_break_soft_rules_but_not_hard_ones() {
     assert_eq!(p.order(), vec![0, 1, 2]);
     // Robot 1 critical, robot 0 not: robot 1 breaks the soft rule and goes
     // before every other robot.
-    let p = Priorities::with_rules(none(), soft.clone(), &[350.0, 500.0, 360.0], &[350.0, 500.0, 360.0]);
+    let p = Priorities::with_rules(none(), soft, &[350.0, 500.0, 360.0], &[350.0, 500.0, 360.0]);
     assert_eq!(p.order(), vec![1, 2, 0]);
     // A hard rule (robot 1 parks on the stretch into robot 0's goal) still
     // holds for a critical robot, which then goes next.

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use crate::graph::{Piece, Pose};
 use crate::route::{End, Join, Router, JOIN_RADIUS_M};
 
-use super::space::{self, Sweep, Table};
+use super::space::{self, PlanHolds, Sweep, Table};
 use super::{FleetPlanner, RobotPlan, RobotSpec, TimedPose, Wait, TIME_MARGIN_S};
 
 /// Most edges in one macro step.
@@ -860,18 +860,14 @@ impl Found {
     /// Writes the plan into the reservation table.
     pub(super) fn reserve(&self, table: &mut Table, me: u32, planner: &FleetPlanner) {
         debug_assert_eq!(self.edge_sweeps_len, planner.edge_sweeps.len());
+        let mut holds = PlanHolds::new(table, &planner.grid, me);
         for ev in &self.events {
             match ev {
-                Event::Stand { cells, from, until, .. } => {
-                    for &c in cells {
-                        table.reserve(c, *from, *until, me);
-                    }
-                }
-                Event::Move { sweep, depart, speed, .. } => {
-                    table.reserve_sweep(sweep.get(planner), *depart, *speed, me);
-                }
+                Event::Stand { cells, from, until, .. } => holds.stand(cells, *from, *until),
+                Event::Move { sweep, depart, speed, .. } => holds.sweep(sweep.get(planner), *depart, *speed),
             }
         }
+        holds.finish();
     }
 
     /// The plan as the caller sees it.

@@ -7,7 +7,6 @@
 //! Cells deep inside a tree row are dropped: nobody drives there, and two
 //! robots on either side of a row are not in each other's way.
 
-use smallvec::SmallVec;
 use crate::graph::{dubins::wrap, EdgeClass, NavGraph, Piece, Pose};
 use crate::rows::seg_dist;
 
@@ -297,7 +296,7 @@ pub(super) struct Hold {
 /// at a day; the table margins are 100 ms. Half the size of a [`Hold`]:
 /// the table's cells are read at random, and the fewer cache lines they
 /// take, the faster a plan is reserved.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct Held {
     t0: f32,
     t1: f32,
@@ -335,16 +334,29 @@ fn round_up(t: f64) -> f32 {
     if f64::from(x) < t { x.next_up() } else { x }
 }
 
+/// Finite holds a cell keeps in itself; more go to the table's pool.
+const INLINE: usize = 2;
+
 /// The holds on one cell: finite ones sorted by start, with the longest
 /// finite duration (so those overlapping a time window are found by binary
 /// search), and an index into the table's lists of holds for ever (robots
 /// parked; few cells have them).
-#[derive(Debug, Clone, Default)]
+///
+/// Up to [`INLINE`] finite holds are kept here: a table holds hundreds of
+/// thousands of cells, most of them by one or two robots. More move to a
+/// run of the table's pool ([`Table::pool`]), which grows by moving the run
+/// to the pool's end with twice the room; the pool is never compacted,
+/// so a copy of the table is a few memcpys and nothing is allocated or
+/// freed per cell (with a heap allocation per cell of three or more
+/// holds, a fifth of a 20-robot plan went to the allocator).
+#[derive(Debug, Clone, Copy, Default)]
 struct CellHolds {
-    /// Inline up to two: a table holds hundreds of thousands of cells, most
-    /// of them by one or two robots, and one allocation per cell cost more
-    /// than the rest of reserving and dropping the table.
-    finite: SmallVec<[Held; 2]>,
+    inline: [Held; INLINE],
+    /// Finite holds.
+    len: u32,
+    /// Where the run in the pool starts, and its room (0: inline).
+    at: u32,
+    cap: u32,
     longest: f32,
     /// Latest end of the finite holds.
     end: f32,
@@ -361,6 +373,8 @@ struct CellHolds {
 pub(super) struct Table {
     slot: Vec<u32>,
     lists: Vec<CellHolds>,
+    /// Runs of finite holds of cells with more than [`INLINE`].
+    pool: Vec<Held>,
     /// Holds per block of cells.
     block_holds: Vec<u32>,
     /// Per block, the times some cell of it is held: disjoint, sorted, and
@@ -377,7 +391,7 @@ pub(super) struct Table {
 impl Table {
     pub(super) fn new(grid: &CellGrid) -> Self {
         let blocks = grid.dims[0].div_ceil(BLOCK) * grid.dims[1].div_ceil(BLOCK);
-        Self { slot: vec![0; grid.len()], lists: vec![CellHolds::default()], block_holds: vec![0; blocks], block_busy: vec![0; blocks], busy_lists: vec![Vec::new()], forever: vec![Vec::new()], width: grid.dims[0] }
+        Self { slot: vec![0; grid.len()], lists: vec![CellHolds::default()], pool: Vec::new(), block_holds: vec![0; blocks], block_busy: vec![0; blocks], busy_lists: vec![Vec::new()], forever: vec![Vec::new()], width: grid.dims[0] }
     }
 
     /// Makes this table a copy of `base` (a table of the same grid), in
@@ -386,6 +400,7 @@ impl Table {
         debug_assert_eq!((self.slot.len(), self.width), (base.slot.len(), base.width));
         self.slot.clone_from(&base.slot);
         self.lists.clone_from(&base.lists);
+        self.pool.clone_from(&base.pool);
         self.block_holds.clone_from(&base.block_holds);
         self.block_busy.clone_from(&base.block_busy);
         self.busy_lists.clone_from(&base.busy_lists);
@@ -415,6 +430,17 @@ impl Table {
             self.busy_lists.push(Vec::new());
         }
         let list = &mut self.busy_lists[*slot as usize];
+        // Mostly a robot's pass marks its block after what is there, or
+        // right on from it: no search then.
+        match list.last_mut() {
+            None => return list.push((t0, t1)),
+            Some(last) if t0 > last.1 => return list.push((t0, t1)),
+            Some(last) if t0 >= last.0 => {
+                last.1 = last.1.max(t1);
+                return;
+            }
+            Some(_) => {}
+        }
         // Intervals touching [t0, t1] merge with it.
         let a = list.partition_point(|iv| iv.1 < t0);
         let b = list.partition_point(|iv| iv.0 <= t1);
@@ -439,9 +465,10 @@ impl Table {
     }
 
     /// Reserves the cells `sweep` sweeps when driven from `depart` at
-    /// speed `v`: each block's busy times are marked once, with the
-    /// window of the sweep's run of cells in it (a bound on theirs).
-    pub(super) fn reserve_sweep(&mut self, sweep: &Sweep, depart: f64, v: f32, robot: u32) {
+    /// speed `v`, on its own (plans go through [`PlanHolds`]; this is what
+    /// its test compares it with).
+    #[cfg(test)]
+    fn reserve_sweep(&mut self, sweep: &Sweep, depart: f64, v: f32, robot: u32) {
         let mut from = 0;
         for g in &sweep.groups {
             let (a, b) = sweep.window(g, v);
@@ -466,16 +493,18 @@ impl Table {
         let list = &mut self.lists[*slot as usize];
         if t1.is_finite() {
             let h = Held::new(t0, t1, robot);
-            let at = list.finite.partition_point(|x| x.t0 <= h.t0);
+            let holds = finite_mut(list, &mut self.pool);
+            // Mostly after every hold there (no search then).
+            let at = if holds.last().is_none_or(|x| x.t0 <= h.t0) { holds.len() } else { holds.partition_point(|x| x.t0 <= h.t0) };
             // A robot's consecutive edges hold a shared cell back to back:
             // one hold then covers both.
-            let h = match at.checked_sub(1).map(|k| &mut list.finite[k]) {
+            let h = match at.checked_sub(1).map(|k| &mut holds[k]) {
                 Some(prev) if prev.robot == robot && prev.t1 >= h.t0 => {
                     prev.t1 = prev.t1.max(h.t1);
                     *prev
                 }
                 _ => {
-                    list.finite.insert(at, h);
+                    insert(list, &mut self.pool, at, h);
                     self.block_holds[block as usize] += 1;
                     h
                 }
@@ -508,11 +537,12 @@ impl Table {
         let (lo, hi) = (lo + OVERLAP_SLACK_S, hi - OVERLAP_SLACK_S);
         // Most windows miss every finite hold: after the last, or before the
         // first. Holds starting before `lo - longest` end before `lo`.
-        let finite: &[Held] = if list.finite.first().is_none_or(|h| f64::from(h.t0) >= hi) || lo >= f64::from(list.end) {
+        let holds = finite(list, &self.pool);
+        let finite: &[Held] = if holds.first().is_none_or(|h| f64::from(h.t0) >= hi) || lo >= f64::from(list.end) {
             &[]
         } else {
             let from = lo - f64::from(list.longest);
-            &list.finite[list.finite.partition_point(|h| f64::from(h.t0) <= from)..]
+            &holds[holds.partition_point(|h| f64::from(h.t0) <= from)..]
         };
         let forever = self.forever[list.forever as usize].iter().copied().filter(move |h| h.robot != me && h.t0 < hi);
         forever.chain(finite.iter().map(|h| h.hold()).take_while(move |h| h.t0 < hi).filter(move |h| h.t1 > lo && h.robot != me))
@@ -538,11 +568,20 @@ impl Table {
             if k != 0 {
                 let list = &mut self.lists[k];
                 let forever = &mut self.forever[list.forever as usize];
-                let before = list.finite.len() + forever.len();
-                list.finite.retain(|h| h.robot != robot);
+                let holds = finite_mut(list, &mut self.pool);
+                let n = holds.len();
+                let mut kept = 0;
+                for k in 0..n {
+                    if holds[k].robot != robot {
+                        holds[kept] = holds[k];
+                        kept += 1;
+                    }
+                }
+                let before = forever.len();
                 forever.retain(|h| h.robot != robot);
                 #[expect(clippy::cast_possible_truncation, reason = "holds per cell fit u32")]
-                let gone = (before - list.finite.len() - forever.len()) as u32;
+                let (kept, gone) = (kept as u32, (n - kept + before - forever.len()) as u32);
+                list.len = kept;
                 self.block_holds[block_index(c, self.width) as usize] -= gone;
             }
         }
@@ -565,7 +604,7 @@ impl Table {
             for h in self.forever[list.forever as usize].iter().filter(|h| h.robot != me) {
                 parked = parked.min(h.t0 - margin);
             }
-            let mut holds = list.finite.iter().filter(|h| h.robot != me).map(|h| (f64::from(h.t0) - margin, f64::from(h.t1) + margin)).peekable();
+            let mut holds = finite(list, &self.pool).iter().filter(|h| h.robot != me).map(|h| (f64::from(h.t0) - margin, f64::from(h.t1) + margin)).peekable();
             if holds.peek().is_none() {
                 continue;
             }
@@ -605,6 +644,158 @@ impl Table {
         }
         free.retain(|(a, b)| b > a);
         free
+    }
+}
+
+/// The finite holds of `list`, inline or in `pool`.
+fn finite<'a>(list: &'a CellHolds, pool: &'a [Held]) -> &'a [Held] {
+    let n = list.len as usize;
+    if list.cap == 0 { &list.inline[..n] } else { &pool[list.at as usize..][..n] }
+}
+
+fn finite_mut<'a>(list: &'a mut CellHolds, pool: &'a mut [Held]) -> &'a mut [Held] {
+    let n = list.len as usize;
+    if list.cap == 0 { &mut list.inline[..n] } else { &mut pool[list.at as usize..][..n] }
+}
+
+/// Inserts `h` at position `at` of `list`'s finite holds, moving them to a
+/// run of `pool` with more room when full.
+fn insert(list: &mut CellHolds, pool: &mut Vec<Held>, at: usize, h: Held) {
+    let n = list.len as usize;
+    let room = if list.cap == 0 { INLINE } else { list.cap as usize };
+    if n == room {
+        let start = pool.len();
+        let moved = if list.cap == 0 { list.inline } else { [Held::default(); INLINE] };
+        if list.cap == 0 {
+            pool.extend_from_slice(&moved);
+        } else {
+            pool.extend_from_within(list.at as usize..list.at as usize + n);
+        }
+        pool.resize(start + 2 * room, Held::default());
+        #[expect(clippy::cast_possible_truncation, reason = "a pool of more than 4G holds is out of reach of the horizon's plans")]
+        let (at, cap) = (start as u32, (2 * room) as u32);
+        (list.at, list.cap) = (at, cap);
+    }
+    let holds: &mut [Held] = if list.cap == 0 { &mut list.inline } else { &mut pool[list.at as usize..][..list.cap as usize] };
+    holds.copy_within(at..n, at + 1);
+    holds[at] = h;
+    list.len += 1;
+}
+
+/// A hold still open at the end of a robot's last event, which the next
+/// event may continue.
+#[derive(Debug, Clone, Copy)]
+struct Open {
+    block: u32,
+    cell: u32,
+    t0: f64,
+    t1: f64,
+}
+
+/// How close to an event's end a hold must last to stay open, seconds.
+const OPEN_EPS_S: f64 = 1e-6;
+
+/// Writes one robot's plan into a table, event by event, joining the
+/// holds consecutive events have on the same cell before they reach the
+/// table: a robot's moves meet at a node, where the disc of the move
+/// arriving and that of the move leaving are the same cells held back to
+/// back (and so is a wait there). Each such cell then costs one hold
+/// instead of one per event; about half a plan's holds are such
+/// continuations. [`Table::hold`] still joins what slips through here.
+pub(super) struct PlanHolds<'t> {
+    table: &'t mut Table,
+    grid: &'t CellGrid,
+    robot: u32,
+    /// Holds lasting to the last event's end, sorted by block and cell.
+    open: Vec<Open>,
+    next: Vec<Open>,
+}
+
+impl<'t> PlanHolds<'t> {
+    pub(super) fn new(table: &'t mut Table, grid: &'t CellGrid, robot: u32) -> Self {
+        Self { table, grid, robot, open: Vec::new(), next: Vec::new() }
+    }
+
+    /// The start of a hold entered at `t0` on `cell` (of `block`) at an
+    /// event's start: an open hold's start if one continues there.
+    /// `k` walks `open` (sorted as the event's cells are); holds passed by
+    /// are closed.
+    fn continued(&mut self, k: &mut usize, block: u32, cell: u32, t0: f64) -> f64 {
+        while let Some(o) = self.open.get(*k) {
+            if (o.block, o.cell) >= (block, cell) {
+                break;
+            }
+            self.table.hold(o.cell, o.block, o.t0, o.t1, self.robot);
+            *k += 1;
+        }
+        match self.open.get(*k) {
+            Some(o) if (o.block, o.cell) == (block, cell) && o.t1 + OPEN_EPS_S >= t0 => {
+                *k += 1;
+                o.t0
+            }
+            _ => t0,
+        }
+    }
+
+    /// Closes the open holds from `k` on, and opens those of the event just added.
+    fn close_from(&mut self, k: usize) {
+        for o in &self.open[k..] {
+            self.table.hold(o.cell, o.block, o.t0, o.t1, self.robot);
+        }
+        std::mem::swap(&mut self.open, &mut self.next);
+        self.next.clear();
+    }
+
+    /// The cells `sweep` sweeps when driven from `depart` at speed `v`;
+    /// each block's busy times are marked once, with the window of the
+    /// sweep's run of cells in it (a bound on theirs).
+    pub(super) fn sweep(&mut self, sweep: &Sweep, depart: f64, v: f32) {
+        let end = depart + sweep.duration(v);
+        let mut k = 0;
+        let mut from = 0;
+        for g in &sweep.groups {
+            let (a, b) = sweep.window(g, v);
+            self.table.mark_busy(g.block, depart + a, depart + b);
+            for sp in &sweep.spans[from..g.end as usize] {
+                let (a, b) = sweep.times(sp, v);
+                // Only a cell entered at the start can continue a hold.
+                let t0 = if a == 0.0 { self.continued(&mut k, g.block, sp.cell, depart) } else { depart + a };
+                let t1 = depart + b;
+                if t1 + OPEN_EPS_S >= end {
+                    self.next.push(Open { block: g.block, cell: sp.cell, t0, t1 });
+                } else {
+                    self.table.hold(sp.cell, g.block, t0, t1, self.robot);
+                }
+            }
+            from = g.end as usize;
+        }
+        self.close_from(k);
+    }
+
+    /// Standing on `cells` from `from` until `until` (for ever if infinite).
+    pub(super) fn stand(&mut self, cells: &[u32], from: f64, until: f64) {
+        if until.is_infinite() {
+            // Parked: held for ever from `from`, apart from what led there.
+            self.close_from(0);
+            for &c in cells {
+                self.table.reserve(c, from, until, self.robot);
+            }
+            return;
+        }
+        let mut keyed: Vec<(u32, u32)> = cells.iter().map(|&c| (self.grid.block_of(c), c)).collect();
+        keyed.sort_unstable();
+        let mut k = 0;
+        for (block, cell) in keyed {
+            self.table.mark_busy(block, from, until);
+            let t0 = self.continued(&mut k, block, cell, from);
+            self.next.push(Open { block, cell, t0, t1: until });
+        }
+        self.close_from(k);
+    }
+
+    /// Closes the holds still open.
+    pub(super) fn finish(mut self) {
+        self.close_from(0);
     }
 }
 
@@ -669,6 +860,96 @@ mod tests {
 
     /// A table over an empty 40 m x 40 m grid (no rows), and one of its cells.
     fn table() -> (Table, u32) {
+        let (grid, table) = grid_table();
+        let cell = grid.disc_cells([20.0, 20.0])[0];
+        (table, cell)
+    }
+
+    /// The holds on `cell`, of everybody, in the table's order.
+    fn holds_on(table: &Table, cell: u32) -> Vec<Hold> {
+        table.overlaps(cell, u32::MAX, f64::NEG_INFINITY, f64::INFINITY).collect()
+    }
+
+    #[test]
+    fn a_plan_s_events_joined_before_the_table_give_the_holds_the_table_joins() {
+        let (grid, mut joined) = grid_table();
+        let mut apart = joined.clone();
+        let line = |a: [f32; 2], b: [f32; 2]| Sweep::of(&grid, &[Piece::Line { from: a, to: b }], 1.0, false);
+        // Drive 2 m, drive 2 m on, wait 5 s, turn on the spot, drive 3 m and park.
+        let turn = Sweep::of(&grid, &[Piece::Pivot { at: [14.0, 20.0], from_heading: 0.0, to_heading: 1.5 }], 1.0, true);
+        let moves = [line([10.0, 20.0], [12.0, 20.0]), line([12.0, 20.0], [14.0, 20.0])];
+        let (v, mut t) = (0.5f32, 3.0f64);
+        let mut holds = PlanHolds::new(&mut joined, &grid, 1);
+        for m in &moves {
+            holds.sweep(m, t, v);
+            apart.reserve_sweep(m, t, v, 1);
+            t += m.duration(v);
+        }
+        let stop = grid.disc_cells([14.0, 20.0]);
+        holds.stand(&stop, t, t + 5.0);
+        for &c in &stop {
+            apart.reserve(c, t, t + 5.0, 1);
+        }
+        t += 5.0;
+        let last = line([14.0, 20.0], [14.0, 23.0]);
+        for m in [&turn, &last] {
+            holds.sweep(m, t, v);
+            apart.reserve_sweep(m, t, v, 1);
+            t += m.duration(v);
+        }
+        let park = grid.disc_cells([14.0, 23.0]);
+        holds.stand(&park, t, f64::INFINITY);
+        holds.finish();
+        for &c in &park {
+            apart.reserve(c, t, f64::INFINITY, 1);
+        }
+        let mut seen = 0;
+        for c in 0..u32::try_from(grid.len()).expect("small grid") {
+            let h = holds_on(&joined, c);
+            assert_eq!(h, holds_on(&apart, c), "cell {c}");
+            assert_eq!(joined.block_held(grid.block_of(c)), apart.block_held(grid.block_of(c)));
+            seen += h.len();
+        }
+        assert!(seen > 100, "{seen} holds");
+        // A cell the second move enters and the wait holds is held once,
+        // from the move's entry through the wait and the turn.
+        let wait = 3.0 + moves[0].duration(v) + moves[1].duration(v);
+        let c = grid.disc_cells([12.5, 20.0]).into_iter().find(|c| stop.contains(c)).expect("a cell of both");
+        let h = holds_on(&joined, c);
+        assert_eq!(h.len(), 1, "{h:?}");
+        assert!(h[0].t0 < wait && h[0].t1 >= t - last.duration(v) - 1e-3, "{h:?}");
+    }
+
+    proptest! {
+        #[test]
+        fn many_holds_on_a_cell_stay_sorted_and_go_with_their_robot(holds in proptest::collection::vec((0.0f64..1000.0, 0.1f64..50.0, 1u32..6), 1..40)) {
+            let (grid, mut table) = grid_table();
+            // Two cells filled in turn, so their runs in the pool move past each other.
+            let cells = [grid.disc_cells([20.0, 20.0])[0], grid.disc_cells([30.0, 30.0])[0]];
+            for (k, &(t0, d, r)) in holds.iter().enumerate() {
+                table.reserve(cells[k % 2], t0, t0 + d, r);
+            }
+            for (j, &c) in cells.iter().enumerate() {
+                let mine: Vec<_> = holds.iter().enumerate().filter(|(k, _)| k % 2 == j).map(|(_, h)| *h).collect();
+                let got = holds_on(&table, c);
+                prop_assert!(got.windows(2).all(|w| w[0].t0 <= w[1].t0), "unsorted: {got:?}");
+                // Every hold asked for is covered by one of its robot's.
+                for &(t0, d, r) in &mine {
+                    prop_assert!(got.iter().any(|h| h.robot == r && h.t0 <= t0 && h.t1 >= t0 + d), "{t0}+{d} of {r} lost: {got:?}");
+                }
+                prop_assert!(got.len() <= mine.len());
+            }
+            table.release(cells, 3);
+            for &c in &cells {
+                prop_assert!(holds_on(&table, c).iter().all(|h| h.robot != 3));
+            }
+            let left = holds.iter().filter(|h| h.2 != 3).count();
+            prop_assert_eq!(table.block_held(grid.block_of(cells[0])) || table.block_held(grid.block_of(cells[1])), left > 0);
+        }
+    }
+
+    /// An empty 40 m x 40 m grid (no rows) and a table over it.
+    fn grid_table() -> (CellGrid, Table) {
         let g = NavGraph {
             origin: [0.0; 3],
             vehicle: crate::graph::VehicleProfile::differential_drive(),
@@ -680,8 +961,8 @@ mod tests {
             bounds: [0.0, 0.0, 40.0, 40.0],
         };
         let grid = CellGrid::new(&g, 0.25, 2.0);
-        let cell = grid.disc_cells([20.0, 20.0])[0];
-        (Table::new(&grid), cell)
+        let table = Table::new(&grid);
+        (grid, table)
     }
 
     proptest! {

@@ -7,6 +7,11 @@
 //! times the same request without them.
 //!
 //! `cargo bench -p orchard-core --bench fleet`
+//!
+//! `FLEET_ONLY=ackermann/20` (any part of `vehicle/robots` or
+//! `vehicle/prepare`) sets up and times only the instances it names:
+//! setting up the others (the 100 Ackermann robots spend the 30 s budget
+//! and find no plan) takes longer than timing one.
 
 use std::hint::black_box;
 
@@ -32,6 +37,9 @@ fn bench(c: &mut Criterion) {
         let mut group = c.benchmark_group(format!("fleet/{name}"));
         group.sample_size(10);
         for n in [20usize, 100] {
+            if std::env::var("FLEET_ONLY").is_ok_and(|only| !format!("{name}/{n}").contains(&only)) {
+                continue;
+            }
             let req = random_fleet(&router, planner.min_spacing_m() + 0.1, n, 7 + n as u64);
             let plan = match planner.plan(&router, &req) {
                 Ok(p) => p,
@@ -74,6 +82,9 @@ fn bench(c: &mut Criterion) {
                 let first = FleetPlanner::new(&router, FleetParams { improve_s: 0.0, ..FleetParams::default() }).expect("planner");
                 group.bench_function(format!("{n}_robots_first_plan"), |b| b.iter(|| black_box(first.plan(&router, &req).expect("plan"))));
             }
+        }
+        if std::env::var("FLEET_ONLY").is_ok_and(|only| !format!("{name}/prepare").contains(&only)) {
+            continue;
         }
         group.bench_function("prepare", |b| b.iter(|| black_box(FleetPlanner::new(&router, FleetParams::default()).expect("planner"))));
         group.finish();

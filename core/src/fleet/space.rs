@@ -348,7 +348,8 @@ const INLINE: usize = 2;
 /// to the pool's end with twice the room; the pool is never compacted,
 /// so a copy of the table is a few memcpys and nothing is allocated or
 /// freed per cell (with a heap allocation per cell of three or more
-/// holds, a fifth of a 20-robot plan went to the allocator).
+/// holds, about a tenth of a 20-Ackermann-robot plan went to the
+/// allocator).
 #[derive(Debug, Clone, Copy, Default)]
 struct CellHolds {
     inline: [Held; INLINE],
@@ -368,7 +369,7 @@ struct CellHolds {
 ///
 /// Most cells are never held, so a cell keeps only an index into the list
 /// of hold lists (0: the empty list); a fresh table is one zeroed array and
-/// a copy is two memcpys' worth.
+/// a copy is a few memcpys' worth (hold lists and their pool hold no pointers).
 #[derive(Debug, Clone)]
 pub(super) struct Table {
     slot: Vec<u32>,
@@ -665,9 +666,8 @@ fn insert(list: &mut CellHolds, pool: &mut Vec<Held>, at: usize, h: Held) {
     let room = if list.cap == 0 { INLINE } else { list.cap as usize };
     if n == room {
         let start = pool.len();
-        let moved = if list.cap == 0 { list.inline } else { [Held::default(); INLINE] };
         if list.cap == 0 {
-            pool.extend_from_slice(&moved);
+            pool.extend_from_slice(&list.inline);
         } else {
             pool.extend_from_within(list.at as usize..list.at as usize + n);
         }

@@ -742,7 +742,7 @@ impl FleetPlanner {
     fn orders(&self, inputs: &Inputs<'_>, base: &Table, table: &mut Table, room: usize, out_of_time: &dyn Fn() -> bool) -> Result<FleetPlan, FleetError> {
         let (router, req, ctxs, alone, start_cells) = (inputs.router, inputs.req, inputs.ctxs, inputs.alone, inputs.start_cells);
         let n = req.robots.len();
-        let mut prio = Priorities::new(alone);
+        let mut prio = Priorities::new(alone, self.grid.len());
         let mut order = prio.order();
         let mut tried: HashSet<Vec<usize>> = HashSet::new();
         // The previous order and its plans: robots in the common prefix of
@@ -1206,14 +1206,32 @@ struct Priorities {
 }
 
 impl Priorities {
-    fn new(alone: &[Alone]) -> Self {
+    /// The rules from every robot's lone plan (`cells`: the grid's cells).
+    fn new(alone: &[Alone], cells: usize) -> Self {
         let n = alone.len();
+        // Who parks, or starts, on each robot's ways: one pass over each
+        // way against an index of the parkings and starts, instead of a
+        // binary search per pair of robots and cell.
+        let parks = Parked::new(cells, alone.iter().enumerate().map(|(i, a)| (robot_id(i), a.park.as_slice())));
+        let starts = Parked::new(cells, alone.iter().enumerate().map(|(i, a)| (robot_id(i), a.start.as_slice())));
+        let on = |index: &Parked, way: &[u32]| {
+            let mut v = Vec::new();
+            index.on_cells(way, &mut v);
+            v
+        };
+        let parked_on_enter: Vec<Vec<u32>> = alone.iter().map(|b| on(&parks, &b.enter)).collect();
+        let parked_on_route: Vec<Vec<u32>> = alone.iter().map(|b| on(&parks, &b.route)).collect();
+        let starting_on_route: Vec<Vec<u32>> = alone.iter().map(|a| on(&starts, &a.route)).collect();
+        let starting_on_exit: Vec<Vec<u32>> = alone.iter().map(|a| on(&starts, &a.exit)).collect();
         let (mut after, mut soft_after) = (vec![Vec::new(); n], vec![Vec::new(); n]);
-        for (i, a) in alone.iter().enumerate() {
-            for (j, b) in alone.iter().enumerate().filter(|&(j, _)| j != i) {
-                if touches(&a.park, &b.enter) {
+        for i in 0..n {
+            let (id, passes) = (robot_id(i), |j: usize| starting_on_route[i].contains(&robot_id(j)) && !starting_on_exit[i].contains(&robot_id(j)));
+            for j in (0..n).filter(|&j| j != i) {
+                // i parks on the stretch into j's goal: hard; on j's way, or
+                // i's way passes j's start: soft.
+                if parked_on_enter[j].contains(&id) {
                     after[j].push(i);
-                } else if touches(&a.park, &b.route) || (touches(&b.start, &a.route) && !touches(&b.start, &a.exit)) {
+                } else if parked_on_route[j].contains(&id) || passes(j) {
                     soft_after[j].push(i);
                 }
             }

@@ -99,10 +99,19 @@ impl Parked {
 
     /// Adds to `out` the robots parked on a cell `sweep` sweeps (each once per call).
     fn on(&self, sweep: &Sweep, out: &mut Vec<u32>) {
+        self.on_iter(sweep.spans.iter().map(|sp| sp.cell), out);
+    }
+
+    /// Adds to `out` the robots parked on any of `cells` (each once per call).
+    pub(super) fn on_cells(&self, cells: &[u32], out: &mut Vec<u32>) {
+        self.on_iter(cells.iter().copied(), out);
+    }
+
+    fn on_iter(&self, cells: impl Iterator<Item = u32>, out: &mut Vec<u32>) {
         let from = out.len();
-        for sp in &sweep.spans {
-            if self.bits[sp.cell as usize / 64] & (1 << (sp.cell % 64)) != 0 {
-                for &r in &self.at[&sp.cell] {
+        for c in cells {
+            if self.bits[c as usize / 64] & (1 << (c % 64)) != 0 {
+                for &r in &self.at[&c] {
                     if !out[from..].contains(&r) {
                         out.push(r);
                     }

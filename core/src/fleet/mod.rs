@@ -1225,10 +1225,12 @@ impl Priorities {
         let starting_on_exit: Vec<Vec<u32>> = alone.iter().map(|a| on(&starts, &a.exit)).collect();
         let (mut after, mut soft_after) = (vec![Vec::new(); n], vec![Vec::new(); n]);
         for i in 0..n {
-            let (id, passes) = (robot_id(i), |j: usize| starting_on_route[i].contains(&robot_id(j)) && !starting_on_exit[i].contains(&robot_id(j)));
+            let id = robot_id(i);
+            // i's way passes j's start beyond i's own start aisle.
+            let passes = |j: usize| starting_on_route[i].contains(&robot_id(j)) && !starting_on_exit[i].contains(&robot_id(j));
             for j in (0..n).filter(|&j| j != i) {
                 // i parks on the stretch into j's goal: hard; on j's way, or
-                // i's way passes j's start: soft.
+                // i passes j's start: soft.
                 if parked_on_enter[j].contains(&id) {
                     after[j].push(i);
                 } else if parked_on_route[j].contains(&id) || passes(j) {

@@ -76,7 +76,8 @@ impl SweepRef {
     }
 }
 
-/// Robots parked for good, by the cells they hold.
+/// Robots by the cells they hold: parked for good (or, for the priority
+/// rules, standing at their starts).
 pub(super) struct Parked {
     /// One bit per cell of the grid: some robot parks there.
     bits: Vec<u64>,

@@ -30,6 +30,8 @@ fn router(vehicle: VehicleProfile) -> Router {
 }
 
 fn bench(c: &mut Criterion) {
+    let only = std::env::var("FLEET_ONLY").ok();
+    let wanted = |instance: &str| only.as_deref().is_none_or(|o| instance.contains(o));
     for (name, vehicle) in [("diff", VehicleProfile::differential_drive()), ("ackermann", VehicleProfile::ackermann())] {
         let router = router(vehicle);
         let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
@@ -37,7 +39,7 @@ fn bench(c: &mut Criterion) {
         let mut group = c.benchmark_group(format!("fleet/{name}"));
         group.sample_size(10);
         for n in [20usize, 100] {
-            if std::env::var("FLEET_ONLY").is_ok_and(|only| !format!("{name}/{n}").contains(&only)) {
+            if !wanted(&format!("{name}/{n}")) {
                 continue;
             }
             let req = random_fleet(&router, planner.min_spacing_m() + 0.1, n, 7 + n as u64);
@@ -83,7 +85,7 @@ fn bench(c: &mut Criterion) {
                 group.bench_function(format!("{n}_robots_first_plan"), |b| b.iter(|| black_box(first.plan(&router, &req).expect("plan"))));
             }
         }
-        if std::env::var("FLEET_ONLY").is_ok_and(|only| !format!("{name}/prepare").contains(&only)) {
+        if !wanted(&format!("{name}/prepare")) {
             continue;
         }
         group.bench_function("prepare", |b| b.iter(|| black_box(FleetPlanner::new(&router, FleetParams::default()).expect("planner"))));

@@ -709,11 +709,13 @@ pub(super) struct PlanHolds<'t> {
     /// Holds lasting to the last event's end, sorted by block and cell.
     open: Vec<Open>,
     next: Vec<Open>,
+    /// A wait's cells by block and cell (kept to save an allocation per wait).
+    keyed: Vec<(u32, u32)>,
 }
 
 impl<'t> PlanHolds<'t> {
     pub(super) fn new(table: &'t mut Table, grid: &'t CellGrid, robot: u32) -> Self {
-        Self { table, grid, robot, open: Vec::new(), next: Vec::new() }
+        Self { table, grid, robot, open: Vec::new(), next: Vec::new(), keyed: Vec::new() }
     }
 
     /// The start of a hold entered at `t0` on `cell` (of `block`) at an
@@ -782,14 +784,17 @@ impl<'t> PlanHolds<'t> {
             }
             return;
         }
-        let mut keyed: Vec<(u32, u32)> = cells.iter().map(|&c| (self.grid.block_of(c), c)).collect();
+        let mut keyed = std::mem::take(&mut self.keyed);
+        keyed.clear();
+        keyed.extend(cells.iter().map(|&c| (self.grid.block_of(c), c)));
         keyed.sort_unstable();
         let mut k = 0;
-        for (block, cell) in keyed {
+        for &(block, cell) in &keyed {
             self.table.mark_busy(block, from, until);
             let t0 = self.continued(&mut k, block, cell, from);
             self.next.push(Open { block, cell, t0, t1: until });
         }
+        self.keyed = keyed;
         self.close_from(k);
     }
 

@@ -30,10 +30,12 @@
 //!    one wait place through the aisle's access points to the next wait
 //!    place (or to the goal), driven without stopping. Its earliest free
 //!    departure is found by moving the departure past every hold that
-//!    overlaps the time the macro spends in a cell, until none does (each
-//!    cell's holds are sorted, so the overlapping ones are found by binary
-//!    search; blocks of 8 x 8 cells that nobody holds at those times are
-//!    skipped whole);
+//!    overlaps the time the macro spends in a cell, until none does. The
+//!    table keeps, per block of 8 x 8 cells, one record per robot's pass
+//!    through it or stay in it (sorted by start, so those overlapping a
+//!    time are found by binary search), with a bit per cell it holds; a
+//!    cell's own times come from its span when a search asks, and a block
+//!    nobody is in at those times is skipped whole;
 //!    a robot thus never enters an aisle it cannot leave, and a head-on
 //!    meeting in a one-way aisle cannot happen.
 //! 3. Per robot and goal, A* over (wait place, safe interval) states, the
@@ -415,7 +417,7 @@ pub struct FleetPlanner {
     params: FleetParams,
     separation: f32,
     grid: CellGrid,
-    edge_sweeps: Vec<Sweep>,
+    edge_sweeps: std::sync::Arc<[Sweep]>,
     node_cells: Vec<Vec<u32>>,
     in_start: Vec<u32>,
     in_edges: Vec<u32>,
@@ -650,7 +652,7 @@ impl FleetPlanner {
     /// table, with the cells that plan touches. Robots are independent
     /// here, so they run in parallel (feature `parallel`).
     fn contexts_alone(&self, router: &Router, req: &FleetRequest, legs: &[Vec<Leg>]) -> Result<(Vec<Vec<Ctx>>, Vec<Alone>), FleetError> {
-        let table = Table::new(&self.grid);
+        let table = Table::new(&self.grid, &self.edge_sweeps);
         let one = |(i, r): (usize, &RobotSpec)| -> Result<(Vec<Ctx>, Result<Alone, String>), String> {
             #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
             let me = i as u32;
@@ -709,7 +711,7 @@ impl FleetPlanner {
         if req.moving.len() > MAX_ROBOTS {
             return Err(FleetError::Invalid(format!("{} moving robots; at most {MAX_ROBOTS}", req.moving.len())));
         }
-        let mut base = Table::new(&self.grid);
+        let mut base = Table::new(&self.grid, &self.edge_sweeps);
         #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
         let moving_id = |k: usize| (n + k) as u32;
         for (k, m) in req.moving.iter().enumerate() {
@@ -724,22 +726,18 @@ impl FleetPlanner {
             #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
             let me = i as u32;
             let until = self.vacated_by(router, &req.robots[i]);
-            for &c in cells {
-                base.reserve(c, 0.0, until, me);
-            }
+            base.stand(&self.grid, cells, 0.0, until, me);
         }
-        // Cells the plans will hold, about: each robot's route alone.
-        let room = alone.iter().map(|a| a.route.len()).sum();
         let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells };
         let mut table = self.scratch.take().unwrap_or_else(|| base.clone());
-        let plan = self.orders(&inputs, &base, &mut table, room, &out_of_time);
+        let plan = self.orders(&inputs, &base, &mut table, &out_of_time);
         self.scratch.keep(table);
         plan
     }
 
-    /// Plans in priority orders, each from `base` copied into `table` (with
-    /// room for about `room` held cells), until one order plans every robot.
-    fn orders(&self, inputs: &Inputs<'_>, base: &Table, table: &mut Table, room: usize, out_of_time: &dyn Fn() -> bool) -> Result<FleetPlan, FleetError> {
+    /// Plans in priority orders, each from `base` copied into `table`,
+    /// until one order plans every robot.
+    fn orders(&self, inputs: &Inputs<'_>, base: &Table, table: &mut Table, out_of_time: &dyn Fn() -> bool) -> Result<FleetPlan, FleetError> {
         let (router, req, ctxs, alone, start_cells) = (inputs.router, inputs.req, inputs.ctxs, inputs.alone, inputs.start_cells);
         let n = req.robots.len();
         let mut prio = Priorities::new(alone, self.grid.len());
@@ -753,7 +751,6 @@ impl FleetPlanner {
             attempts += 1;
             tried.insert(order.clone());
             table.copy_from(base);
-            table.make_room(room);
             let (mut kept, keep) = match prev.take() {
                 Some((o, f)) => {
                     let keep = o.iter().zip(&order).take_while(|&(a, b)| a == b && f[*a].is_some()).count();
@@ -812,11 +809,9 @@ impl FleetPlanner {
     fn take_out(&self, inputs: &Inputs<'_>, table: &mut Table, found: &mut [Option<Found>], robots: &[usize]) -> Vec<(usize, Found)> {
         let taken: Vec<(usize, Found)> = robots.iter().filter_map(|&i| Some((i, found[i].take()?))).collect();
         for (i, f) in &taken {
-            table.release(f.cells(self), robot_id(*i));
+            table.release(&f.cells(self), robot_id(*i));
             let until = self.vacated_by(inputs.router, &inputs.req.robots[*i]);
-            for &c in &inputs.start_cells[*i] {
-                table.reserve(c, 0.0, until, robot_id(*i));
-            }
+            table.stand(&self.grid, &inputs.start_cells[*i], 0.0, until, robot_id(*i));
         }
         taken
     }
@@ -824,7 +819,7 @@ impl FleetPlanner {
     /// Puts robot `i`'s plan `f` in the table (its start is no longer held
     /// beyond the plan).
     fn put_in(&self, start_cells: &[Vec<u32>], table: &mut Table, found: &mut [Option<Found>], i: usize, f: Found) {
-        table.release(start_cells[i].iter().copied(), robot_id(i));
+        table.release(&start_cells[i], robot_id(i));
         f.reserve(table, robot_id(i), self);
         found[i] = Some(f);
     }
@@ -1042,9 +1037,9 @@ impl FleetPlanner {
         let changed: Vec<usize> = (0..n).filter(|&i| found[i] != saved.0[i]).collect();
         for &i in &changed {
             if let Some(f) = &found[i] {
-                table.release(f.cells(self), robot_id(i));
+                table.release(&f.cells(self), robot_id(i));
             }
-            table.release(start_cells[i].iter().copied(), robot_id(i));
+            table.release(&start_cells[i], robot_id(i));
         }
         (*found, *planned) = saved;
         for &i in &changed {
@@ -1105,9 +1100,7 @@ impl FleetPlanner {
             }
         }
         let last = m.path[m.path.len() - 1];
-        for c in self.grid.disc_cells([last.x, last.y]) {
-            table.reserve(c, last.t, f64::INFINITY, id);
-        }
+        table.stand(&self.grid, &self.grid.disc_cells([last.x, last.y]), last.t, f64::INFINITY, id);
         Ok(())
     }
 

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use crate::graph::{Piece, Pose};
 use crate::route::{End, Join, Router, JOIN_RADIUS_M};
 
-use super::space::{self, PlanHolds, Sweep, Table};
+use super::space::{self, Sweep, Table};
 use super::{FleetPlanner, RobotPlan, RobotSpec, TimedPose, Wait, TIME_MARGIN_S};
 
 /// Most edges in one macro step.
@@ -507,10 +507,10 @@ impl<'a> Searcher<'a> {
         // moves to where that hold no longer overlaps, and every departure
         // in between is blocked by it too. Repeat until nothing blocks.
         let mut d = t;
-        let push = |d: &mut f64, (c, a, b): (u32, f64, f64)| {
+        let push = |d: &mut f64, (block, c, a, b): (u32, u32, f64, f64)| {
             // Strictly later only: rounding may leave the window touching
             // the hold it was moved past.
-            match table.latest_overlap(c, me, *d + a - TIME_MARGIN_S, *d + b + TIME_MARGIN_S) {
+            match table.latest_overlap_in(block, c, me, *d + a - TIME_MARGIN_S, *d + b + TIME_MARGIN_S) {
                 Some(end) if end - a + TIME_MARGIN_S > *d => {
                     *d = end - a + TIME_MARGIN_S;
                     true
@@ -518,27 +518,46 @@ impl<'a> Searcher<'a> {
                 _ => false,
             }
         };
+        let mut recs = Vec::new();
         loop {
             let mut moved = false;
             for (&m, &(tau, v)) in mac.motions.iter().zip(&mac.steps) {
                 let (sw, _, _) = self.motion(ctx, m);
                 let mut from = 0;
                 for g in &sw.groups {
+                    let spans = &sw.spans[from..g.end as usize];
+                    from = g.end as usize;
+                    if !table.block_held(g.block) {
+                        continue;
+                    }
+                    // The records that may be in the way of the group's
+                    // cells, found once for all of them. A departure moved
+                    // on leaves them short, but then the whole macro is
+                    // checked again.
                     let (a, b) = sw.window(g, v);
-                    if table.block_held(g.block) && table.block_busy(g.block, d + tau + a - TIME_MARGIN_S, d + tau + b + TIME_MARGIN_S) {
-                        for sp in &sw.spans[from..g.end as usize] {
-                            let (a, b) = sw.times(sp, v);
-                            moved |= push(&mut d, (sp.cell, tau + a, tau + b));
-                            if !(d <= latest && d.is_finite()) {
-                                return None;
+                    table.block_records(g.block, me, d + tau + a - TIME_MARGIN_S, d + tau + b + TIME_MARGIN_S, &mut recs);
+                    if recs.is_empty() {
+                        continue;
+                    }
+                    for sp in spans {
+                        let (a, b) = sw.times(sp, v);
+                        let (a, b) = (tau + a, tau + b);
+                        // Strictly later only, as in `push`.
+                        match table.latest_among(&recs, sp.cell, d + a - TIME_MARGIN_S, d + b + TIME_MARGIN_S) {
+                            Some(end) if end - a + TIME_MARGIN_S > d => {
+                                d = end - a + TIME_MARGIN_S;
+                                moved = true;
                             }
+                            _ => {}
+                        }
+                        if !(d <= latest && d.is_finite()) {
+                            return None;
                         }
                     }
-                    from = g.end as usize;
                 }
             }
             for &c in park_cells {
-                moved |= push(&mut d, (c, total, total + stay));
+                moved |= push(&mut d, (self.fp.grid.block_of(c), c, total, total + stay));
                 if !(d <= latest && d.is_finite()) {
                     return None;
                 }
@@ -870,14 +889,18 @@ impl Found {
     /// Writes the plan into the reservation table.
     pub(super) fn reserve(&self, table: &mut Table, me: u32, planner: &FleetPlanner) {
         debug_assert_eq!(self.edge_sweeps_len, planner.edge_sweeps.len());
-        let mut holds = PlanHolds::new(table, &planner.grid, me);
         for ev in &self.events {
             match ev {
-                Event::Stand { cells, from, until, .. } => holds.stand(cells, *from, *until),
-                Event::Move { sweep, depart, speed, .. } => holds.sweep(sweep.get(planner), *depart, *speed),
+                Event::Stand { cells, from, until, .. } => table.stand(&planner.grid, cells, *from, *until, me),
+                Event::Move { sweep, depart, speed, .. } => {
+                    let edge = match sweep {
+                        SweepRef::Edge(e) => Some(*e),
+                        SweepRef::Owned(_) => None,
+                    };
+                    table.pass(sweep.get(planner), edge, *depart, *speed, me);
+                }
             }
         }
-        holds.finish();
     }
 
     /// The plan as the caller sees it.

@@ -16,6 +16,7 @@ pub(super) const SAMPLE_STEP_M: f32 = 0.1;
 /// Side of a block of cells, in cells. The table counts holds per block, so
 /// a search skips a stretch of cells nobody holds without looking at each.
 const BLOCK: usize = 8;
+const _: () = assert!(BLOCK * BLOCK == u64::BITS as usize, "a block's cells are a word's bits");
 
 /// The block of cell `c` in a grid `w` cells wide.
 fn block_index(c: u32, w: usize) -> u32 {
@@ -23,6 +24,13 @@ fn block_index(c: u32, w: usize) -> u32 {
     #[expect(clippy::cast_possible_truncation, reason = "fewer blocks than cells")]
     let b = ((c / w) / BLOCK * w.div_ceil(BLOCK) + (c % w) / BLOCK) as u32;
     b
+}
+
+/// Cell `c`'s bit in its block's 64 (a grid `w` cells wide): which of a
+/// block's cells a record holds is one word.
+fn cell_bit(c: u32, w: usize) -> u64 {
+    let c = c as usize;
+    1 << ((c / w) % BLOCK * BLOCK + (c % w) % BLOCK)
 }
 
 /// The cell grid over the graph's bounds.
@@ -165,6 +173,12 @@ pub(super) struct Group {
     pub(super) block: u32,
     /// `spans[previous end..end]` lie in `block`.
     pub(super) end: u32,
+    /// Their cells, one bit each (see [`cell_bit`]).
+    mask: u64,
+    /// No pivoting, and the distances over which the cells are held join
+    /// into one: the times the run holds its cells, together, are exactly
+    /// its window at any speed.
+    solid: bool,
     s_lo: f32,
     p_lo: f32,
     s_hi: f32,
@@ -236,13 +250,29 @@ impl Sweep {
             match groups.last_mut() {
                 Some(g) if g.block == block => {
                     g.end = end;
+                    g.mask |= cell_bit(sp.cell, grid.dims[0]);
                     g.s_lo = g.s_lo.min(sp.s_in);
                     g.p_lo = g.p_lo.min(sp.p_in);
                     g.s_hi = g.s_hi.max(sp.s_out);
                     g.p_hi = g.p_hi.max(sp.p_out);
                 }
-                _ => groups.push(Group { block, end, s_lo: sp.s_in, p_lo: sp.p_in, s_hi: sp.s_out, p_hi: sp.p_out }),
+                _ => groups.push(Group { block, end, mask: cell_bit(sp.cell, grid.dims[0]), solid: false, s_lo: sp.s_in, p_lo: sp.p_in, s_hi: sp.s_out, p_hi: sp.p_out }),
             }
+        }
+        let mut from = 0;
+        let mut held: Vec<(f32, f32)> = Vec::new();
+        for g in &mut groups {
+            held.clear();
+            held.extend(spans[from..g.end as usize].iter().map(|sp| (sp.s_in, sp.s_out)));
+            from = g.end as usize;
+            held.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+            let mut reach = f32::NEG_INFINITY;
+            let joined = held.iter().enumerate().all(|(k, &(a, b))| {
+                let ok = k == 0 || a <= reach;
+                reach = reach.max(b);
+                ok
+            });
+            g.solid = g.p_hi == 0.0 && joined;
         }
         Self { spans, groups, length_m: s, pivot_s: pv, hold }
     }
@@ -259,17 +289,26 @@ impl Sweep {
 
     /// When `sp` is entered and left, from the start of the motion at speed `v`.
     pub(super) fn times(&self, sp: &Span, v: f32) -> (f64, f64) {
-        if self.hold {
-            (0.0, self.duration(v))
-        } else {
-            (f64::from(sp.s_in / v + sp.p_in), f64::from(sp.s_out / v + sp.p_out))
-        }
+        if self.hold { (0.0, self.duration(v)) } else { span_times(sp, v) }
     }
 
     /// Duration at driving speed `v`, seconds.
     pub(super) fn duration(&self, v: f32) -> f64 {
         f64::from(self.length_m / v + self.pivot_s)
     }
+}
+
+/// Where the cell of bit `bit` is among a record's cells (`mask`): its
+/// cells' spans are sorted by cell, one each, and a block's bits follow
+/// its cells' order.
+fn rank(mask: u64, bit: u64) -> usize {
+    (mask & (bit - 1)).count_ones() as usize
+}
+
+/// When `sp` of a motion that is not held whole is entered and left, from
+/// the motion's start at speed `v`.
+fn span_times(sp: &Span, v: f32) -> (f64, f64) {
+    (f64::from(sp.s_in / v + sp.p_in), f64::from(sp.s_out / v + sp.p_out))
 }
 
 /// Whether an edge class is a turn (held whole).
@@ -290,344 +329,338 @@ pub(super) struct Hold {
     pub(super) robot: u32,
 }
 
-/// A finite hold as the table keeps it: times in `f32`, rounded outwards
-/// (so a kept hold covers at least the asked one). Its resolution is
-/// under a millisecond over the default horizon of four hours, and 8 ms
-/// at a day; the table margins are 100 ms. Half the size of a [`Hold`]:
-/// the table's cells are read at random, and the fewer cache lines they
-/// take, the faster a plan is reserved.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-struct Held {
-    t0: f32,
-    t1: f32,
-    robot: u32,
-}
-
-impl Held {
-    fn new(t0: f64, t1: f64, robot: u32) -> Self {
-        Self { t0: round_down(t0), t1: round_up(t1), robot }
-    }
-
-    fn hold(self) -> Hold {
-        Hold { t0: f64::from(self.t0), t1: f64::from(self.t1), robot: self.robot }
-    }
-}
-
 /// How far two holds may overlap and still count as apart, seconds: more
-/// than the rounding of [`Held`] over the default horizon, so a robot
-/// that follows another as closely as the table allows fits behind it
-/// whichever of the two is checked against the other. The table's margins
-/// (100 ms each side) keep the overlap well clear of a conflict.
+/// than the rounding of times through `f32` distances and speeds, so a
+/// robot that follows another as closely as the table allows fits behind
+/// it whichever of the two is checked against the other. The table's
+/// margins (100 ms each side) keep the overlap well clear of a conflict.
 const OVERLAP_SLACK_S: f64 = 2e-3;
 
-/// The greatest `f32` not above `t`.
-#[expect(clippy::cast_possible_truncation, reason = "rounded down below")]
-fn round_down(t: f64) -> f32 {
-    let x = t as f32;
-    if f64::from(x) > t { x.next_down() } else { x }
+/// Which cells a record holds: a run of an edge's sweep, a run of the
+/// table's own spans (sweeps of a plan's own joins, copied in), or a run
+/// of the table's standing cells. Each run is sorted by cell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Cells {
+    Edge { edge: u32, from: u32, end: u32 },
+    Own { from: u32, end: u32 },
+    Standing { from: u32, end: u32 },
 }
 
-/// The least `f32` not below `t`.
-#[expect(clippy::cast_possible_truncation, reason = "rounded up below")]
-fn round_up(t: f64) -> f32 {
-    let x = t as f32;
-    if f64::from(x) < t { x.next_up() } else { x }
+/// One robot's pass through, or stay in, one block of cells: what the
+/// table keeps instead of a hold per cell. A plan of 20 Ackermann robots
+/// crosses about a million cells and 25 thousand blocks; writing a hold
+/// per cell was half of planning them. A cell's own times follow from its
+/// span when a search asks for them, and most searches never ask: a
+/// block nobody passes at the time is skipped on the record's bounds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Rec {
+    /// Bounds on when the record's cells are held, seconds.
+    t0: f64,
+    t1: f64,
+    /// When the motion left, and its speed (a pass).
+    depart: f64,
+    speed: f32,
+    robot: u32,
+    /// Every cell is held from `t0` to `t1` (a turn, or standing).
+    whole: bool,
+    /// The cells held together are held exactly from `t0` to `t1` (see [`Group::solid`]).
+    solid: bool,
+    /// The cells held, one bit each ([`cell_bit`]), and where they are.
+    mask: u64,
+    cells: Cells,
 }
 
-/// Finite holds a cell keeps in itself; more go to the table's pool.
-const INLINE: usize = 2;
-
-/// The holds on one cell: finite ones sorted by start, with the longest
+/// The records of one block: finite ones sorted by start, with the longest
 /// finite duration (so those overlapping a time window are found by binary
-/// search), and an index into the table's lists of holds for ever (robots
-/// parked; few cells have them).
-///
-/// Up to [`INLINE`] finite holds are kept here: a table holds hundreds of
-/// thousands of cells, most of them by one or two robots. More move to a
-/// run of the table's pool ([`Table::pool`]), which grows by moving the run
-/// to the pool's end with twice the room; the pool is never compacted,
-/// so a copy of the table is a few memcpys and nothing is allocated or
-/// freed per cell (with a heap allocation per cell of three or more
-/// holds, about a tenth of a 20-Ackermann-robot plan went to the
-/// allocator).
-#[derive(Debug, Clone, Copy, Default)]
-struct CellHolds {
-    inline: [Held; INLINE],
-    /// Finite holds.
-    len: u32,
-    /// Where the run in the pool starts, and its room (0: inline).
-    at: u32,
-    cap: u32,
-    longest: f32,
-    /// Latest end of the finite holds.
-    end: f32,
-    /// Index into [`Table::forever`] (0: none).
-    forever: u32,
+/// search) and the latest end; and the robots parked there for good.
+#[derive(Debug, Clone, Default)]
+struct BlockRecs {
+    finite: Vec<Rec>,
+    longest: f64,
+    end: f64,
+    forever: Vec<Rec>,
 }
 
-/// Who holds which cell when.
-///
-/// Most cells are never held, so a cell keeps only an index into the list
-/// of hold lists (0: the empty list); a fresh table is one zeroed array and
-/// a copy is a few memcpys' worth (hold lists and their pool hold no pointers).
+impl BlockRecs {
+    /// Records other than `me`'s whose bounds overlap the open window `(lo, hi)`.
+    fn overlapping(&self, me: u32, lo: f64, hi: f64) -> impl Iterator<Item = &Rec> {
+        let finite: &[Rec] = if self.finite.first().is_none_or(|r| r.t0 >= hi) || lo >= self.end {
+            &[]
+        } else {
+            // Records starting before `lo - longest` end before `lo`.
+            let from = lo - self.longest;
+            &self.finite[self.finite.partition_point(|r| r.t0 <= from)..]
+        };
+        let forever = self.forever.iter().filter(move |r| r.robot != me && r.t0 < hi);
+        forever.chain(finite.iter().take_while(move |r| r.t0 < hi).filter(move |r| r.t1 > lo && r.robot != me))
+    }
+}
+
+/// Who holds which cell when: per block of cells, the robots' passes
+/// through it and stays in it ([`Rec`]).
 #[derive(Debug, Clone)]
 pub(super) struct Table {
-    slot: Vec<u32>,
-    lists: Vec<CellHolds>,
-    /// Runs of finite holds of cells with more than [`INLINE`].
-    pool: Vec<Held>,
-    /// Holds per block of cells.
-    block_holds: Vec<u32>,
-    /// Per block, the times some cell of it is held: disjoint, sorted, and
-    /// never shrunk by [`Table::release`] (it only serves to skip blocks,
-    /// so covering too much is safe). Index into `busy_lists` (0: none).
-    block_busy: Vec<u32>,
-    busy_lists: Vec<Vec<(f64, f64)>>,
-    /// Holds for ever, per cell that has any (0: the empty list).
-    forever: Vec<Vec<Hold>>,
+    blocks: Vec<BlockRecs>,
+    /// The graph's edge sweeps, which most records point into.
+    sweeps: std::sync::Arc<[Sweep]>,
+    /// Spans of sweeps that are not edges', and cells stood on. Never
+    /// compacted: released records leave theirs until the next copy.
+    own: Vec<Span>,
+    standing: Vec<u32>,
+    /// Records in the table.
+    count: usize,
     /// The grid's width in cells.
     width: usize,
 }
 
 impl Table {
-    pub(super) fn new(grid: &CellGrid) -> Self {
+    pub(super) fn new(grid: &CellGrid, sweeps: &std::sync::Arc<[Sweep]>) -> Self {
         let blocks = grid.dims[0].div_ceil(BLOCK) * grid.dims[1].div_ceil(BLOCK);
-        Self { slot: vec![0; grid.len()], lists: vec![CellHolds::default()], pool: Vec::new(), block_holds: vec![0; blocks], block_busy: vec![0; blocks], busy_lists: vec![Vec::new()], forever: vec![Vec::new()], width: grid.dims[0] }
+        Self { blocks: vec![BlockRecs::default(); blocks], sweeps: std::sync::Arc::clone(sweeps), own: Vec::new(), standing: Vec::new(), count: 0, width: grid.dims[0] }
     }
 
     /// Makes this table a copy of `base` (a table of the same grid), in
     /// the memory it has.
     pub(super) fn copy_from(&mut self, base: &Self) {
-        debug_assert_eq!((self.slot.len(), self.width), (base.slot.len(), base.width));
-        self.slot.clone_from(&base.slot);
-        self.lists.clone_from(&base.lists);
-        self.pool.clone_from(&base.pool);
-        self.block_holds.clone_from(&base.block_holds);
-        self.block_busy.clone_from(&base.block_busy);
-        self.busy_lists.clone_from(&base.busy_lists);
-        self.forever.clone_from(&base.forever);
-    }
-
-    /// Makes room for `cells` more held cells, so that filling the table
-    /// does not move its hold lists again and again.
-    pub(super) fn make_room(&mut self, cells: usize) {
-        self.lists.reserve(cells);
-    }
-
-    /// Whether some cell of block `b` may be held at a time in `(lo, hi)`.
-    pub(super) fn block_busy(&self, b: u32, lo: f64, hi: f64) -> bool {
-        let list = &self.busy_lists[self.block_busy[b as usize] as usize];
-        let k = list.partition_point(|iv| iv.1 <= lo);
-        list.get(k).is_some_and(|iv| iv.0 < hi)
-    }
-
-    /// Adds `[t0, t1]` to block `b`'s busy times.
-    fn mark_busy(&mut self, b: u32, t0: f64, t1: f64) {
-        let slot = &mut self.block_busy[b as usize];
-        if *slot == 0 {
-            #[expect(clippy::cast_possible_truncation, reason = "at most one list per block")]
-            let k = self.busy_lists.len() as u32;
-            *slot = k;
-            self.busy_lists.push(Vec::new());
-        }
-        let list = &mut self.busy_lists[*slot as usize];
-        // Mostly a robot's pass marks its block after what is there, or
-        // right on from it: no search then.
-        match list.last_mut() {
-            None => return list.push((t0, t1)),
-            Some(last) if t0 > last.1 => return list.push((t0, t1)),
-            Some(last) if t0 >= last.0 => {
-                last.1 = last.1.max(t1);
-                return;
-            }
-            Some(_) => {}
-        }
-        // Intervals touching [t0, t1] merge with it.
-        let a = list.partition_point(|iv| iv.1 < t0);
-        let b = list.partition_point(|iv| iv.0 <= t1);
-        if a == b {
-            list.insert(a, (t0, t1));
-        } else {
-            let merged = (list[a].0.min(t0), list[b - 1].1.max(t1));
-            list[a] = merged;
-            list.drain(a + 1..b);
-        }
+        debug_assert_eq!((self.blocks.len(), self.width), (base.blocks.len(), base.width));
+        self.blocks.clone_from(&base.blocks);
+        self.sweeps = std::sync::Arc::clone(&base.sweeps);
+        self.own.clone_from(&base.own);
+        self.standing.clone_from(&base.standing);
+        self.count = base.count;
     }
 
     /// Whether anybody (`me` included) holds a cell of block `b`.
     pub(super) fn block_held(&self, b: u32) -> bool {
-        self.block_holds[b as usize] > 0
-    }
-
-    pub(super) fn reserve(&mut self, cell: u32, t0: f64, t1: f64, robot: u32) {
-        let block = block_index(cell, self.width);
-        self.mark_busy(block, t0, t1);
-        self.hold(cell, block, t0, t1, robot);
-    }
-
-    /// Reserves the cells `sweep` sweeps when driven from `depart` at
-    /// speed `v`, on its own (plans go through [`PlanHolds`]; this is what
-    /// its test compares it with).
-    #[cfg(test)]
-    fn reserve_sweep(&mut self, sweep: &Sweep, depart: f64, v: f32, robot: u32) {
-        let mut from = 0;
-        for g in &sweep.groups {
-            let (a, b) = sweep.window(g, v);
-            self.mark_busy(g.block, depart + a, depart + b);
-            for sp in &sweep.spans[from..g.end as usize] {
-                let (a, b) = sweep.times(sp, v);
-                self.hold(sp.cell, g.block, depart + a, depart + b, robot);
-            }
-            from = g.end as usize;
-        }
-    }
-
-    /// Adds a hold on `cell` (in `block`) without marking the block busy.
-    fn hold(&mut self, cell: u32, block: u32, t0: f64, t1: f64, robot: u32) {
-        let slot = &mut self.slot[cell as usize];
-        if *slot == 0 {
-            #[expect(clippy::cast_possible_truncation, reason = "at most one list per cell, and grids are capped at 8192 x 8192")]
-            let k = self.lists.len() as u32;
-            *slot = k;
-            self.lists.push(CellHolds::default());
-        }
-        let list = &mut self.lists[*slot as usize];
-        if t1.is_finite() {
-            let h = Held::new(t0, t1, robot);
-            let holds = finite_mut(list, &mut self.pool);
-            // Mostly after every hold there (no search then).
-            let at = if holds.last().is_none_or(|x| x.t0 <= h.t0) { holds.len() } else { holds.partition_point(|x| x.t0 <= h.t0) };
-            // A robot's consecutive edges hold a shared cell back to back:
-            // one hold then covers both.
-            let h = match at.checked_sub(1).map(|k| &mut holds[k]) {
-                Some(prev) if prev.robot == robot && prev.t1 >= h.t0 => {
-                    prev.t1 = prev.t1.max(h.t1);
-                    *prev
-                }
-                _ => {
-                    insert(list, &mut self.pool, at, h);
-                    self.block_holds[block as usize] += 1;
-                    h
-                }
-            };
-            // In f64, rounded up: `longest` must not fall short (see `overlaps`).
-            list.longest = list.longest.max(round_up(f64::from(h.t1) - f64::from(h.t0)));
-            list.end = list.end.max(h.t1);
-        } else {
-            if list.forever == 0 {
-                #[expect(clippy::cast_possible_truncation, reason = "at most one list per cell")]
-                let k = self.forever.len() as u32;
-                list.forever = k;
-                self.forever.push(Vec::new());
-            }
-            self.forever[list.forever as usize].push(Hold { t0, t1, robot });
-            self.block_holds[block as usize] += 1;
-        }
+        let r = &self.blocks[b as usize];
+        !(r.finite.is_empty() && r.forever.is_empty())
     }
 
     /// Whether nobody holds anything (a robot planned alone).
     pub(super) fn is_empty(&self) -> bool {
-        self.lists.len() == 1
+        self.count == 0
     }
 
-    /// The holds on `cell` by robots other than `me` that overlap the open
-    /// window `(lo, hi)` by more than [`OVERLAP_SLACK_S`]: those parked
-    /// there from before `hi`, then the finite ones.
-    fn overlaps(&self, cell: u32, me: u32, lo: f64, hi: f64) -> impl Iterator<Item = Hold> {
-        let list = &self.lists[self.slot[cell as usize] as usize];
-        let (lo, hi) = (lo + OVERLAP_SLACK_S, hi - OVERLAP_SLACK_S);
-        // Most windows miss every finite hold: after the last, or before the
-        // first. Holds starting before `lo - longest` end before `lo`.
-        let holds = finite(list, &self.pool);
-        let finite: &[Held] = if holds.first().is_none_or(|h| f64::from(h.t0) >= hi) || lo >= f64::from(list.end) {
-            &[]
-        } else {
-            let from = lo - f64::from(list.longest);
-            &holds[holds.partition_point(|h| f64::from(h.t0) <= from)..]
+    fn add(&mut self, block: u32, r: Rec) {
+        let list = &mut self.blocks[block as usize];
+        self.count += 1;
+        if r.t1.is_infinite() {
+            list.forever.push(r);
+            return;
+        }
+        // Mostly after every record there (no search then).
+        let at = if list.finite.last().is_none_or(|x| x.t0 <= r.t0) { list.finite.len() } else { list.finite.partition_point(|x| x.t0 <= r.t0) };
+        list.finite.insert(at, r);
+        list.longest = list.longest.max(r.t1 - r.t0);
+        list.end = list.end.max(r.t1);
+    }
+
+    /// Holds the cells `sweep` (edge `edge`'s, or a sweep of the plan's
+    /// own) sweeps when driven from `depart` at speed `v` by `robot`: one
+    /// record per block.
+    pub(super) fn pass(&mut self, sweep: &Sweep, edge: Option<u32>, depart: f64, v: f32, robot: u32) {
+        let mut from = 0;
+        for g in &sweep.groups {
+            let (a, b) = sweep.window(g, v);
+            #[expect(clippy::cast_possible_truncation, reason = "spans fit u32")]
+            let cells = match edge {
+                Some(edge) => Cells::Edge { edge, from, end: g.end },
+                None => {
+                    let at = self.own.len() as u32;
+                    self.own.extend_from_slice(&sweep.spans[from as usize..g.end as usize]);
+                    Cells::Own { from: at, end: self.own.len() as u32 }
+                }
+            };
+            self.add(g.block, Rec { t0: depart + a, t1: depart + b, depart, speed: v, robot, whole: sweep.hold, solid: sweep.hold || g.solid, mask: g.mask, cells });
+            from = g.end;
+        }
+    }
+
+    /// Holds `cells` (sorted or not) from `t0` to `t1` (for ever if
+    /// infinite) for `robot`: one record per block.
+    pub(super) fn stand(&mut self, grid: &CellGrid, cells: &[u32], t0: f64, t1: f64, robot: u32) {
+        let mut keyed: Vec<(u32, u32)> = cells.iter().map(|&c| (grid.block_of(c), c)).collect();
+        keyed.sort_unstable();
+        keyed.dedup();
+        for run in keyed.chunk_by(|a, b| a.0 == b.0) {
+            #[expect(clippy::cast_possible_truncation, reason = "cells fit u32")]
+            let from = self.standing.len() as u32;
+            self.standing.extend(run.iter().map(|k| k.1));
+            #[expect(clippy::cast_possible_truncation, reason = "cells fit u32")]
+            let cells = Cells::Standing { from, end: self.standing.len() as u32 };
+            let mask = run.iter().fold(0, |m, k| m | cell_bit(k.1, self.width));
+            self.add(run[0].0, Rec { t0, t1, depart: t0, speed: 1.0, robot, whole: true, solid: true, mask, cells });
+        }
+    }
+
+    /// Holds one cell from `t0` to `t1` for `robot`.
+    pub(super) fn reserve(&mut self, cell: u32, t0: f64, t1: f64, robot: u32) {
+        #[expect(clippy::cast_possible_truncation, reason = "cells fit u32")]
+        let from = self.standing.len() as u32;
+        self.standing.push(cell);
+        let mask = cell_bit(cell, self.width);
+        self.add(block_index(cell, self.width), Rec { t0, t1, depart: t0, speed: 1.0, robot, whole: true, solid: true, mask, cells: Cells::Standing { from, end: from + 1 } });
+    }
+
+    /// When record `r` holds `cell` (whose bit is `bit`), if it does.
+    fn hold_of(&self, r: &Rec, cell: u32, bit: u64) -> Option<Hold> {
+        if r.mask & bit == 0 {
+            return None;
+        }
+        if r.whole {
+            return Some(Hold { t0: r.t0, t1: r.t1, robot: r.robot });
+        }
+        let spans = match r.cells {
+            Cells::Standing { .. } => unreachable!("standing records hold their cells whole"),
+            Cells::Edge { edge, from, end } => &self.sweeps[edge as usize].spans[from as usize..end as usize],
+            Cells::Own { from, end } => &self.own[from as usize..end as usize],
         };
-        let forever = self.forever[list.forever as usize].iter().copied().filter(move |h| h.robot != me && h.t0 < hi);
-        forever.chain(finite.iter().map(|h| h.hold()).take_while(move |h| h.t0 < hi).filter(move |h| h.t1 > lo && h.robot != me))
+        let sp = &spans[rank(r.mask, bit)];
+        debug_assert_eq!(sp.cell, cell);
+        let (a, b) = span_times(sp, r.speed);
+        Some(Hold { t0: r.depart + a, t1: r.depart + b, robot: r.robot })
     }
 
-    /// The latest end of the holds on `cell` by robots other than `me` that
-    /// overlap the open window `(lo, hi)`, if any (infinite for a robot
-    /// parked there).
+    /// Calls `f` with the times record `r` holds the cells of `cells`
+    /// (`mask`: their bits) it has: once if it holds them all alike, else per cell.
+    fn holds_among(&self, r: &Rec, mask: u64, mut f: impl FnMut(f64, f64)) {
+        let mut met = r.mask & mask;
+        if met == 0 {
+            return;
+        }
+        if r.whole {
+            f(r.t0, r.t1);
+            return;
+        }
+        let spans = match r.cells {
+            Cells::Standing { .. } => unreachable!("standing records hold their cells whole"),
+            Cells::Edge { edge, from, end } => &self.sweeps[edge as usize].spans[from as usize..end as usize],
+            Cells::Own { from, end } => &self.own[from as usize..end as usize],
+        };
+        while met != 0 {
+            let bit = met & met.wrapping_neg();
+            met ^= bit;
+            let (a, b) = span_times(&spans[rank(r.mask, bit)], r.speed);
+            f(r.depart + a, r.depart + b);
+        }
+    }
+
+    /// The holds on `cell` (of `block`) by robots other than `me` that
+    /// overlap the open window `(lo, hi)` by more than [`OVERLAP_SLACK_S`].
+    fn overlaps(&self, block: u32, cell: u32, me: u32, lo: f64, hi: f64) -> impl Iterator<Item = Hold> {
+        let (lo, hi) = (lo + OVERLAP_SLACK_S, hi - OVERLAP_SLACK_S);
+        let bit = cell_bit(cell, self.width);
+        self.blocks[block as usize].overlapping(me, lo, hi).filter_map(move |r| self.hold_of(r, cell, bit)).filter(move |h| h.t0 < hi && h.t1 > lo)
+    }
+
+    /// The latest end of the holds on `cell` (of block `block`) by robots
+    /// other than `me` that overlap the open window `(lo, hi)`, if any
+    /// (infinite for a robot parked there).
+    pub(super) fn latest_overlap_in(&self, block: u32, cell: u32, me: u32, lo: f64, hi: f64) -> Option<f64> {
+        self.overlaps(block, cell, me, lo, hi).map(|h| h.t1).reduce(f64::max)
+    }
+
+    /// Puts in `out` the records of block `b` by robots other than `me`
+    /// that may hold a cell of it in the open window `(lo, hi)`: the ones
+    /// [`Table::latest_among`] looks at for cells of that block and
+    /// windows within this one.
+    pub(super) fn block_records(&self, b: u32, me: u32, lo: f64, hi: f64, out: &mut Vec<Rec>) {
+        out.clear();
+        out.extend(self.blocks[b as usize].overlapping(me, lo + OVERLAP_SLACK_S, hi - OVERLAP_SLACK_S).copied());
+    }
+
+    /// As [`Table::latest_overlap_in`], over `recs` (from [`Table::block_records`]
+    /// for the cell's block and a window holding this one).
+    pub(super) fn latest_among(&self, recs: &[Rec], cell: u32, lo: f64, hi: f64) -> Option<f64> {
+        let (lo, hi) = (lo + OVERLAP_SLACK_S, hi - OVERLAP_SLACK_S);
+        let bit = cell_bit(cell, self.width);
+        recs.iter().filter_map(|r| self.hold_of(r, cell, bit)).filter(|h| h.t0 < hi && h.t1 > lo).map(|h| h.t1).reduce(f64::max)
+    }
+
+    /// As [`Table::latest_overlap_in`], the block found from the cell.
     pub(super) fn latest_overlap(&self, cell: u32, me: u32, lo: f64, hi: f64) -> Option<f64> {
-        self.overlaps(cell, me, lo, hi).map(|h| h.t1).reduce(f64::max)
+        self.latest_overlap_in(block_index(cell, self.width), cell, me, lo, hi)
     }
 
     /// Adds to `out` the robots other than `me` whose holds on `cell`
     /// overlap the open window `(lo, hi)`.
     pub(super) fn overlapping(&self, cell: u32, me: u32, lo: f64, hi: f64, out: &mut Vec<u32>) {
-        out.extend(self.overlaps(cell, me, lo, hi).map(|h| h.robot));
+        out.extend(self.overlaps(block_index(cell, self.width), cell, me, lo, hi).map(|h| h.robot));
     }
 
-    /// Drops every hold of `robot` on `cells`.
-    pub(super) fn release(&mut self, cells: impl IntoIterator<Item = u32>, robot: u32) {
-        for c in cells {
-            let k = self.slot[c as usize] as usize;
-            if k != 0 {
-                let list = &mut self.lists[k];
-                let forever = &mut self.forever[list.forever as usize];
-                let holds = finite_mut(list, &mut self.pool);
-                let n = holds.len();
-                let mut kept = 0;
-                for k in 0..n {
-                    if holds[k].robot != robot {
-                        holds[kept] = holds[k];
-                        kept += 1;
-                    }
-                }
-                let before = forever.len();
-                forever.retain(|h| h.robot != robot);
-                #[expect(clippy::cast_possible_truncation, reason = "holds per cell fit u32")]
-                let (kept, gone) = (kept as u32, (n - kept + before - forever.len()) as u32);
-                list.len = kept;
-                self.block_holds[block_index(c, self.width) as usize] -= gone;
+    /// Drops every record of `robot` in the blocks of `cells`: all it
+    /// holds there (every caller releases all a robot holds in them).
+    pub(super) fn release(&mut self, cells: &[u32], robot: u32) {
+        let mut last = u32::MAX;
+        for &c in cells {
+            let b = block_index(c, self.width);
+            if b == last {
+                continue;
             }
+            last = b;
+            let list = &mut self.blocks[b as usize];
+            let n = list.finite.len() + list.forever.len();
+            list.finite.retain(|r| r.robot != robot);
+            list.forever.retain(|r| r.robot != robot);
+            self.count -= n - list.finite.len() - list.forever.len();
         }
     }
 
-    /// Free intervals of a set of cells (for robot `me`), in time order.
-    ///
-    /// The busy times are built as a union, one cell at a time: each
-    /// cell's finite holds come sorted by start, so each step is one linear
-    /// merge (one robot's pass holds most of a place's cells at nearly the
-    /// same times, so the union stays short).
+    /// Free intervals of a set of cells (for robot `me`), in time order:
+    /// the union of the others' holds on them, widened by `margin`, is
+    /// what is not free. The cells are met block by block, each record of
+    /// a block once (a place's cells are some hundred, a busy headland
+    /// block's records as many).
     pub(super) fn free_intervals(&self, cells: &[u32], me: u32, margin: f64, busy: &mut Vec<(f64, f64)>) -> Vec<(f64, f64)> {
         busy.clear();
         // As in `overlaps`: holds apart by the slack count as apart.
         let margin = margin - OVERLAP_SLACK_S;
-        let mut merged: Vec<(f64, f64)> = Vec::new();
         let mut parked = f64::INFINITY;
-        for &c in cells {
-            let list = &self.lists[self.slot[c as usize] as usize];
-            for h in self.forever[list.forever as usize].iter().filter(|h| h.robot != me) {
-                parked = parked.min(h.t0 - margin);
-            }
-            let mut holds = finite(list, &self.pool).iter().filter(|h| h.robot != me).map(|h| (f64::from(h.t0) - margin, f64::from(h.t1) + margin)).peekable();
-            if holds.peek().is_none() {
-                continue;
-            }
-            merged.clear();
-            let mut old = busy.iter().copied().peekable();
-            loop {
-                let next = match (old.peek(), holds.peek()) {
-                    (Some(a), Some(b)) => {
-                        if a.0 <= b.0 { old.next() } else { holds.next() }
+        let mut keyed: Vec<(u32, u32)> = cells.iter().map(|&c| (block_index(c, self.width), c)).collect();
+        keyed.sort_unstable();
+        keyed.dedup();
+        let mut one = Vec::new();
+        for run in keyed.chunk_by(|a, b| a.0 == b.0) {
+            let mask = run.iter().fold(0, |m, k| m | cell_bit(k.1, self.width));
+            for r in self.blocks[run[0].0 as usize].overlapping(me, f64::NEG_INFINITY, f64::INFINITY) {
+                if r.t1.is_infinite() {
+                    self.holds_among(r, mask, |t0, _| parked = parked.min(t0 - margin));
+                    continue;
+                }
+                // One pass holds neighbouring cells at overlapping times:
+                // its holds here join into one interval, mostly with a
+                // time they all share (the robot on the place's centre).
+                if r.solid && r.mask & !mask == 0 {
+                    // Every cell of the record is one of these.
+                    busy.push((r.t0 - margin, r.t1 + margin));
+                    continue;
+                }
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                let (mut first_end, mut last_start) = (f64::INFINITY, f64::NEG_INFINITY);
+                self.holds_among(r, mask, |t0, t1| {
+                    (lo, hi) = (lo.min(t0), hi.max(t1));
+                    (first_end, last_start) = (first_end.min(t1), last_start.max(t0));
+                });
+                if lo > hi {
+                    continue;
+                }
+                if last_start <= first_end {
+                    busy.push((lo - margin, hi + margin));
+                    continue;
+                }
+                one.clear();
+                self.holds_among(r, mask, |t0, t1| one.push((t0 - margin, t1 + margin)));
+                one.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+                let from = busy.len();
+                for &(t0, t1) in &one {
+                    match busy[from..].last_mut() {
+                        Some(last) if t0 <= last.1 => last.1 = last.1.max(t1),
+                        _ => busy.push((t0, t1)),
                     }
-                    (Some(_), None) => old.next(),
-                    (None, Some(_)) => holds.next(),
-                    (None, None) => break,
-                };
-                let Some((t0, t1)) = next else { break };
-                match merged.last_mut() {
-                    Some(last) if t0 <= last.1 => last.1 = last.1.max(t1),
-                    _ => merged.push((t0, t1)),
                 }
             }
-            std::mem::swap(busy, &mut merged);
         }
+        busy.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
         let mut free = Vec::new();
         let mut t = 0.0f64;
         for &(a, b) in busy.iter() {
@@ -645,162 +678,6 @@ impl Table {
         }
         free.retain(|(a, b)| b > a);
         free
-    }
-}
-
-/// The finite holds of `list`, inline or in `pool`.
-fn finite<'a>(list: &'a CellHolds, pool: &'a [Held]) -> &'a [Held] {
-    let n = list.len as usize;
-    if list.cap == 0 { &list.inline[..n] } else { &pool[list.at as usize..][..n] }
-}
-
-fn finite_mut<'a>(list: &'a mut CellHolds, pool: &'a mut [Held]) -> &'a mut [Held] {
-    let n = list.len as usize;
-    if list.cap == 0 { &mut list.inline[..n] } else { &mut pool[list.at as usize..][..n] }
-}
-
-/// Inserts `h` at position `at` of `list`'s finite holds, moving them to a
-/// run of `pool` with more room when full.
-fn insert(list: &mut CellHolds, pool: &mut Vec<Held>, at: usize, h: Held) {
-    let n = list.len as usize;
-    let room = if list.cap == 0 { INLINE } else { list.cap as usize };
-    if n == room {
-        let start = pool.len();
-        if list.cap == 0 {
-            pool.extend_from_slice(&list.inline);
-        } else {
-            pool.extend_from_within(list.at as usize..list.at as usize + n);
-        }
-        pool.resize(start + 2 * room, Held::default());
-        #[expect(clippy::cast_possible_truncation, reason = "a pool of more than 4G holds is out of reach of the horizon's plans")]
-        let (at, cap) = (start as u32, (2 * room) as u32);
-        (list.at, list.cap) = (at, cap);
-    }
-    let holds: &mut [Held] = if list.cap == 0 { &mut list.inline } else { &mut pool[list.at as usize..][..list.cap as usize] };
-    holds.copy_within(at..n, at + 1);
-    holds[at] = h;
-    list.len += 1;
-}
-
-/// A hold still open at the end of a robot's last event, which the next
-/// event may continue.
-#[derive(Debug, Clone, Copy)]
-struct Open {
-    block: u32,
-    cell: u32,
-    t0: f64,
-    t1: f64,
-}
-
-/// How close to an event's end a hold must last to stay open, seconds.
-const OPEN_EPS_S: f64 = 1e-6;
-
-/// Writes one robot's plan into a table, event by event, joining the
-/// holds consecutive events have on the same cell before they reach the
-/// table: a robot's moves meet at a node, where the disc of the move
-/// arriving and that of the move leaving are the same cells held back to
-/// back (and so is a wait there). Each such cell then costs one hold
-/// instead of one per event; about half a plan's holds are such
-/// continuations. [`Table::hold`] still joins what slips through here.
-pub(super) struct PlanHolds<'t> {
-    table: &'t mut Table,
-    grid: &'t CellGrid,
-    robot: u32,
-    /// Holds lasting to the last event's end, sorted by block and cell.
-    open: Vec<Open>,
-    next: Vec<Open>,
-    /// A wait's cells by block and cell (kept to save an allocation per wait).
-    keyed: Vec<(u32, u32)>,
-}
-
-impl<'t> PlanHolds<'t> {
-    pub(super) fn new(table: &'t mut Table, grid: &'t CellGrid, robot: u32) -> Self {
-        Self { table, grid, robot, open: Vec::new(), next: Vec::new(), keyed: Vec::new() }
-    }
-
-    /// The start of a hold entered at `t0` on `cell` (of `block`) at an
-    /// event's start: an open hold's start if one continues there.
-    /// `k` walks `open` (sorted as the event's cells are); holds passed by
-    /// are closed.
-    fn continued(&mut self, k: &mut usize, block: u32, cell: u32, t0: f64) -> f64 {
-        while let Some(o) = self.open.get(*k) {
-            if (o.block, o.cell) >= (block, cell) {
-                break;
-            }
-            self.table.hold(o.cell, o.block, o.t0, o.t1, self.robot);
-            *k += 1;
-        }
-        match self.open.get(*k) {
-            Some(o) if (o.block, o.cell) == (block, cell) && o.t1 + OPEN_EPS_S >= t0 => {
-                *k += 1;
-                o.t0
-            }
-            _ => t0,
-        }
-    }
-
-    /// Closes the open holds from `k` on, and opens those of the event just added.
-    fn close_from(&mut self, k: usize) {
-        for o in &self.open[k..] {
-            self.table.hold(o.cell, o.block, o.t0, o.t1, self.robot);
-        }
-        std::mem::swap(&mut self.open, &mut self.next);
-        self.next.clear();
-    }
-
-    /// The cells `sweep` sweeps when driven from `depart` at speed `v`;
-    /// each block's busy times are marked once, with the window of the
-    /// sweep's run of cells in it (a bound on theirs).
-    pub(super) fn sweep(&mut self, sweep: &Sweep, depart: f64, v: f32) {
-        let end = depart + sweep.duration(v);
-        let mut k = 0;
-        let mut from = 0;
-        for g in &sweep.groups {
-            let (a, b) = sweep.window(g, v);
-            self.table.mark_busy(g.block, depart + a, depart + b);
-            for sp in &sweep.spans[from..g.end as usize] {
-                let (a, b) = sweep.times(sp, v);
-                // Only a cell entered at the start can continue a hold.
-                let t0 = if a == 0.0 { self.continued(&mut k, g.block, sp.cell, depart) } else { depart + a };
-                let t1 = depart + b;
-                if t1 + OPEN_EPS_S >= end {
-                    self.next.push(Open { block: g.block, cell: sp.cell, t0, t1 });
-                } else {
-                    self.table.hold(sp.cell, g.block, t0, t1, self.robot);
-                }
-            }
-            from = g.end as usize;
-        }
-        self.close_from(k);
-    }
-
-    /// Standing on `cells` from `from` until `until` (for ever if infinite).
-    pub(super) fn stand(&mut self, cells: &[u32], from: f64, until: f64) {
-        if until.is_infinite() {
-            // Parked: held for ever from `from`, apart from what led there.
-            self.close_from(0);
-            for &c in cells {
-                self.table.reserve(c, from, until, self.robot);
-            }
-            return;
-        }
-        let mut keyed = std::mem::take(&mut self.keyed);
-        keyed.clear();
-        keyed.extend(cells.iter().map(|&c| (self.grid.block_of(c), c)));
-        keyed.sort_unstable();
-        let mut k = 0;
-        for &(block, cell) in &keyed {
-            self.table.mark_busy(block, from, until);
-            let t0 = self.continued(&mut k, block, cell, from);
-            self.next.push(Open { block, cell, t0, t1: until });
-        }
-        self.keyed = keyed;
-        self.close_from(k);
-    }
-
-    /// Closes the holds still open.
-    pub(super) fn finish(mut self) {
-        self.close_from(0);
     }
 }
 
@@ -865,96 +742,18 @@ mod tests {
 
     /// A table over an empty 40 m x 40 m grid (no rows), and one of its cells.
     fn table() -> (Table, u32) {
-        let (grid, table) = grid_table();
+        let (grid, table) = grid_table(Vec::new());
         let cell = grid.disc_cells([20.0, 20.0])[0];
         (table, cell)
     }
 
     /// The holds on `cell`, of everybody, in the table's order.
     fn holds_on(table: &Table, cell: u32) -> Vec<Hold> {
-        table.overlaps(cell, u32::MAX, f64::NEG_INFINITY, f64::INFINITY).collect()
+        table.overlaps(block_index(cell, table.width), cell, u32::MAX, f64::NEG_INFINITY, f64::INFINITY).collect()
     }
 
-    #[test]
-    fn a_plan_s_events_joined_before_the_table_give_the_holds_the_table_joins() {
-        let (grid, mut joined) = grid_table();
-        let mut apart = joined.clone();
-        let line = |a: [f32; 2], b: [f32; 2]| Sweep::of(&grid, &[Piece::Line { from: a, to: b }], 1.0, false);
-        // Drive 2 m, drive 2 m on, wait 5 s, turn on the spot, drive 3 m and park.
-        let turn = Sweep::of(&grid, &[Piece::Pivot { at: [14.0, 20.0], from_heading: 0.0, to_heading: 1.5 }], 1.0, true);
-        let moves = [line([10.0, 20.0], [12.0, 20.0]), line([12.0, 20.0], [14.0, 20.0])];
-        let (v, mut t) = (0.5f32, 3.0f64);
-        let mut holds = PlanHolds::new(&mut joined, &grid, 1);
-        for m in &moves {
-            holds.sweep(m, t, v);
-            apart.reserve_sweep(m, t, v, 1);
-            t += m.duration(v);
-        }
-        let stop = grid.disc_cells([14.0, 20.0]);
-        holds.stand(&stop, t, t + 5.0);
-        for &c in &stop {
-            apart.reserve(c, t, t + 5.0, 1);
-        }
-        t += 5.0;
-        let last = line([14.0, 20.0], [14.0, 23.0]);
-        for m in [&turn, &last] {
-            holds.sweep(m, t, v);
-            apart.reserve_sweep(m, t, v, 1);
-            t += m.duration(v);
-        }
-        let park = grid.disc_cells([14.0, 23.0]);
-        holds.stand(&park, t, f64::INFINITY);
-        holds.finish();
-        for &c in &park {
-            apart.reserve(c, t, f64::INFINITY, 1);
-        }
-        let mut seen = 0;
-        for c in 0..u32::try_from(grid.len()).expect("small grid") {
-            let h = holds_on(&joined, c);
-            assert_eq!(h, holds_on(&apart, c), "cell {c}");
-            assert_eq!(joined.block_held(grid.block_of(c)), apart.block_held(grid.block_of(c)));
-            seen += h.len();
-        }
-        assert!(seen > 100, "{seen} holds");
-        // A cell the second move enters and the wait holds is held once,
-        // from the move's entry through the wait and the turn.
-        let wait = 3.0 + moves[0].duration(v) + moves[1].duration(v);
-        let c = grid.disc_cells([12.5, 20.0]).into_iter().find(|c| stop.contains(c)).expect("a cell of both");
-        let h = holds_on(&joined, c);
-        assert_eq!(h.len(), 1, "{h:?}");
-        assert!(h[0].t0 < wait && h[0].t1 >= t - last.duration(v) - 1e-3, "{h:?}");
-    }
-
-    proptest! {
-        #[test]
-        fn many_holds_on_a_cell_stay_sorted_and_go_with_their_robot(holds in proptest::collection::vec((0.0f64..1000.0, 0.1f64..50.0, 1u32..6), 1..40)) {
-            let (grid, mut table) = grid_table();
-            // Two cells filled in turn, so their runs in the pool move past each other.
-            let cells = [grid.disc_cells([20.0, 20.0])[0], grid.disc_cells([30.0, 30.0])[0]];
-            for (k, &(t0, d, r)) in holds.iter().enumerate() {
-                table.reserve(cells[k % 2], t0, t0 + d, r);
-            }
-            for (j, &c) in cells.iter().enumerate() {
-                let mine: Vec<_> = holds.iter().enumerate().filter(|(k, _)| k % 2 == j).map(|(_, h)| *h).collect();
-                let got = holds_on(&table, c);
-                prop_assert!(got.windows(2).all(|w| w[0].t0 <= w[1].t0), "unsorted: {got:?}");
-                // Every hold asked for is covered by one of its robot's.
-                for &(t0, d, r) in &mine {
-                    prop_assert!(got.iter().any(|h| h.robot == r && h.t0 <= t0 && h.t1 >= t0 + d), "{t0}+{d} of {r} lost: {got:?}");
-                }
-                prop_assert!(got.len() <= mine.len());
-            }
-            table.release(cells, 3);
-            for &c in &cells {
-                prop_assert!(holds_on(&table, c).iter().all(|h| h.robot != 3));
-            }
-            let left = holds.iter().filter(|h| h.2 != 3).count();
-            prop_assert_eq!(table.block_held(grid.block_of(cells[0])) || table.block_held(grid.block_of(cells[1])), left > 0);
-        }
-    }
-
-    /// An empty 40 m x 40 m grid (no rows) and a table over it.
-    fn grid_table() -> (CellGrid, Table) {
+    /// An empty 40 m x 40 m grid (no rows), and a table over it whose edges sweep `edges`.
+    fn grid_table(edges: Vec<Vec<Piece>>) -> (CellGrid, Table) {
         let g = NavGraph {
             origin: [0.0; 3],
             vehicle: crate::graph::VehicleProfile::differential_drive(),
@@ -966,19 +765,125 @@ mod tests {
             bounds: [0.0, 0.0, 40.0, 40.0],
         };
         let grid = CellGrid::new(&g, 0.25, 2.0);
-        let table = Table::new(&grid);
+        let sweeps: std::sync::Arc<[Sweep]> = edges.iter().map(|p| Sweep::of(&grid, p, 1.0, turns(p))).collect();
+        let table = Table::new(&grid, &sweeps);
         (grid, table)
+    }
+
+    #[test]
+    fn a_plan_kept_by_block_gives_every_cell_the_times_its_span_gives() {
+        // Robot 1 drives edge 0 (2 m), a join of its own (2 m), waits 5 s,
+        // turns on the spot (edge 1, held whole), drives 3 m and parks.
+        let line = |a: [f32; 2], b: [f32; 2]| vec![Piece::Line { from: a, to: b }];
+        let edges = vec![line([10.0, 20.0], [12.0, 20.0]), vec![Piece::Pivot { at: [14.0, 20.0], from_heading: 0.0, to_heading: 1.5 }]];
+        let (grid, mut table) = grid_table(edges);
+        let edge = |e: usize| table.sweeps[e].clone();
+        let own = [Sweep::of(&grid, &line([12.0, 20.0], [14.0, 20.0]), 1.0, false), Sweep::of(&grid, &line([14.0, 20.0], [14.0, 23.0]), 1.0, false)];
+        let moves = [(edge(0), Some(0)), (own[0].clone(), None), (edge(1), Some(1)), (own[1].clone(), None)];
+        let v = 0.5f32;
+        let mut want: std::collections::HashMap<u32, Vec<Hold>> = std::collections::HashMap::new();
+        let mut t = 3.0f64;
+        for (k, (sweep, e)) in moves.iter().enumerate() {
+            table.pass(sweep, *e, t, v, 1);
+            for sp in &sweep.spans {
+                let (a, b) = sweep.times(sp, v);
+                want.entry(sp.cell).or_default().push(Hold { t0: t + a, t1: t + b, robot: 1 });
+            }
+            t += sweep.duration(v);
+            if k == 1 {
+                let stop = grid.disc_cells([14.0, 20.0]);
+                table.stand(&grid, &stop, t, t + 5.0, 1);
+                stop.iter().for_each(|&c| want.entry(c).or_default().push(Hold { t0: t, t1: t + 5.0, robot: 1 }));
+                t += 5.0;
+            }
+        }
+        let park = grid.disc_cells([14.0, 23.0]);
+        table.stand(&grid, &park, t, f64::INFINITY, 1);
+        park.iter().for_each(|&c| want.entry(c).or_default().push(Hold { t0: t, t1: f64::INFINITY, robot: 1 }));
+        // Robot 2 crosses the same place later.
+        let cross = Sweep::of(&grid, &line([13.0, 15.0], [13.0, 25.0]), 1.0, false);
+        table.pass(&cross, None, 40.0, 1.0, 2);
+        for sp in &cross.spans {
+            let (a, b) = cross.times(sp, 1.0);
+            want.entry(sp.cell).or_default().push(Hold { t0: 40.0 + a, t1: 40.0 + b, robot: 2 });
+        }
+        let key = |h: &Hold| (h.robot, h.t0.to_bits(), h.t1.to_bits());
+        for c in 0..u32::try_from(grid.len()).expect("small grid") {
+            let mut got = holds_on(&table, c);
+            let mut w = want.remove(&c).unwrap_or_default();
+            got.sort_by_key(key);
+            w.sort_by_key(key);
+            assert_eq!(got, w, "cell {c}");
+            assert_eq!(table.block_held(grid.block_of(c)), !got.is_empty() || table.block_held(grid.block_of(c)));
+        }
+        // Robot 1 released: robot 2's holds stay, robot 1's go.
+        let mut cells: Vec<u32> = moves.iter().flat_map(|(s, _)| s.spans.iter().map(|sp| sp.cell)).chain(park.iter().copied()).chain(grid.disc_cells([14.0, 20.0])).collect();
+        grid.sort_cells(&mut cells);
+        table.release(&cells, 1);
+        for &c in &cells {
+            assert!(holds_on(&table, c).iter().all(|h| h.robot == 2), "cell {c}");
+        }
+        let crossed = cross.spans.iter().filter(|sp| cells.binary_search(&sp.cell).is_ok()).count();
+        assert!(crossed > 20, "{crossed} cells of both");
+        assert!(cross.spans.iter().all(|sp| holds_on(&table, sp.cell).len() == 1));
+        table.release(&cross.spans.iter().map(|sp| sp.cell).collect::<Vec<_>>(), 2);
+        assert!(table.is_empty());
+    }
+
+    #[test]
+    fn a_block_s_records_are_those_of_other_robots_overlapping_the_window() {
+        let (grid, mut table) = grid_table(Vec::new());
+        let cells = grid.disc_cells([20.0, 20.0]);
+        table.stand(&grid, &cells, 10.0, 20.0, 1);
+        let b = grid.block_of(cells[0]);
+        let mut recs = Vec::new();
+        let mut found = |me, lo, hi| {
+            table.block_records(b, me, lo, hi, &mut recs);
+            recs.iter().map(|r| r.robot).collect::<Vec<_>>()
+        };
+        assert_eq!(found(2, 15.0, 30.0), vec![1]);
+        assert!(found(1, 15.0, 30.0).is_empty(), "a robot is never in its own way");
+        assert!(found(2, 20.0, 30.0).is_empty());
+        assert!(found(2, 0.0, 10.0).is_empty());
+        assert!(table.block_held(b));
+        table.stand(&grid, &cells, 50.0, f64::INFINITY, 3);
+        table.block_records(b, 2, 60.0, 70.0, &mut recs);
+        assert_eq!(recs.iter().map(|r| r.robot).collect::<Vec<_>>(), vec![3]);
+        table.block_records(b, 2, 30.0, 40.0, &mut recs);
+        assert!(recs.is_empty());
+        // Every cell of the block held by the stand is met through the records.
+        table.block_records(b, 2, 15.0, 16.0, &mut recs);
+        for &c in cells.iter().filter(|&&c| grid.block_of(c) == b) {
+            assert_eq!(table.latest_among(&recs, c, 15.0, 16.0), Some(20.0), "cell {c}");
+        }
     }
 
     proptest! {
         #[test]
-        fn kept_holds_cover_the_asked_times(t0 in -1e5f64..1e5, d in 0.0f64..1e4) {
-            let t1 = t0 + d;
-            let h = Held::new(t0, t1, 3).hold();
-            prop_assert!(h.t0 <= t0 && h.t1 >= t1, "{t0}..{t1} kept as {}..{}", h.t0, h.t1);
-            // Within one f32 step either side.
-            prop_assert!(t0 - h.t0 <= f64::from(f32::EPSILON) * t0.abs().max(1.0));
-            prop_assert!(h.t1 - t1 <= f64::from(f32::EPSILON) * t1.abs().max(1.0));
+        fn many_holds_on_a_cell_are_all_found_and_go_with_their_robot(holds in proptest::collection::vec((0.0f64..1000.0, 0.1f64..50.0, 1u32..6), 1..40)) {
+            let (grid, mut table) = grid_table(Vec::new());
+            // Two cells of one block, and one of another.
+            let c = grid.disc_cells([20.0, 20.0])[0];
+            let cells = [c, c + 1, grid.disc_cells([30.0, 30.0])[0]];
+            for (k, &(t0, d, r)) in holds.iter().enumerate() {
+                table.reserve(cells[k % 3], t0, t0 + d, r);
+            }
+            for (j, &c) in cells.iter().enumerate() {
+                let mine: Vec<_> = holds.iter().enumerate().filter(|(k, _)| k % 3 == j).map(|(_, h)| *h).collect();
+                let got = holds_on(&table, c);
+                prop_assert!(got.windows(2).all(|w| w[0].t0 <= w[1].t0), "unsorted: {got:?}");
+                prop_assert_eq!(got.len(), mine.len());
+                for &(t0, d, r) in &mine {
+                    prop_assert!(got.iter().any(|h| h.robot == r && h.t0 == t0 && h.t1 == t0 + d), "{t0}+{d} of {r} lost: {got:?}");
+                }
+            }
+            table.release(&cells, 3);
+            for &c in &cells {
+                prop_assert!(holds_on(&table, c).iter().all(|h| h.robot != 3));
+            }
+            let left = holds.iter().filter(|h| h.2 != 3).count();
+            prop_assert_eq!(cells.iter().any(|&c| table.block_held(grid.block_of(c))), left > 0);
+            prop_assert_eq!(table.is_empty(), left == 0);
         }
 
         #[test]
@@ -1009,12 +914,6 @@ mod tests {
     }
 
     #[test]
-    fn a_cell_s_holds_take_at_most_48_bytes() {
-        // The reason for `Held`: see there.
-        assert!(std::mem::size_of::<CellHolds>() <= 48, "{} bytes", std::mem::size_of::<CellHolds>());
-    }
-
-    #[test]
     fn holds_for_ever_are_met_from_their_start_and_released_with_their_robot() {
         let (mut table, c) = table();
         table.reserve(c, 10.0, f64::INFINITY, 1);
@@ -1026,11 +925,11 @@ mod tests {
         // Holds apart by the slack count as apart: free from a slack before a hold ends.
         let s = OVERLAP_SLACK_S;
         assert_eq!(table.free_intervals(&[c], 2, 0.0, &mut busy), vec![(0.0, 2.0 + s), (4.0 - s, 10.0 + s)]);
-        table.release([c], 1);
+        table.release(&[c], 1);
         assert_eq!(table.latest_overlap(c, 2, 9.0, 11.0), None);
         assert_eq!(table.free_intervals(&[c], 2, 0.0, &mut busy), vec![(0.0, 2.0 + s), (4.0 - s, f64::INFINITY)]);
         assert!(table.block_held(table_block(&table, c)));
-        table.release([c], 3);
+        table.release(&[c], 3);
         assert!(!table.block_held(table_block(&table, c)));
     }
 

@@ -63,10 +63,10 @@ fn a_plan_fits_round_the_plans_it_was_made_against_and_meets_a_copy_of_itself() 
     let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
     let a = robot("a", behind(&router, 17, Side::Left), vec![Goal::Tree { tree_id: 24, side: Side::Left }]);
     let b = robot("b", behind(&router, 18, Side::Left), vec![Goal::Tree { tree_id: 21, side: Side::Left }]);
-    let empty = Table::new(&planner.grid);
+    let empty = Table::new(&planner.grid, &planner.edge_sweeps);
     let ctxs = |r: &RobotSpec, me: u32| Searcher::new(&planner, &router, &empty, me, r).contexts(&planner.legs_of(&router, r).expect("legs").0).expect("contexts");
     let (ctx_a, ctx_b) = (ctxs(&a, 0), ctxs(&b, 1));
-    let mut table = Table::new(&planner.grid);
+    let mut table = Table::new(&planner.grid, &planner.edge_sweeps);
     let plan_b = Searcher::new(&planner, &router, &table, 1, &b).plan(&ctx_b).expect("b");
     plan_b.reserve(&mut table, 1, &planner);
     // b's own holds are its own; to any other robot the same plan is in the way everywhere.
@@ -346,7 +346,7 @@ fn a_repair_takes_out_only_the_parked_robots_no_way_drives_round() {
     // In an aisle the route only drives through.
     let through = g.nodes.iter().find(|n| n.kind == NodeKind::Access && n.corridor_id != goal_node.corridor_id && n.corridor_id != start_corridor && on_route(n));
     let through = through.expect("the route drives through another aisle");
-    let table = Table::new(&planner.grid);
+    let table = Table::new(&planner.grid, &planner.edge_sweeps);
     let searcher = Searcher::new(&planner, &router, &table, 0, &req.robots[0]);
     let cells = |n: &crate::graph::Node| planner.node_cells[n.id as usize].clone();
     let (a, b) = (cells(into_goal), cells(through));

@@ -370,26 +370,35 @@ pub(super) struct Rec {
     cells: Cells,
 }
 
-/// The records of one block: finite ones sorted by start, with the longest
-/// finite duration (so those overlapping a time window are found by binary
-/// search) and the latest end; and the robots parked there for good.
+/// The records of one block: finite ones sorted by start, with the latest
+/// end of each and those before it (so the first that may overlap a time
+/// window is found by binary search, however long a wait before it was);
+/// and the robots parked there for good.
 #[derive(Debug, Clone, Default)]
 struct BlockRecs {
     finite: Vec<Rec>,
-    longest: f64,
-    end: f64,
+    reach: Vec<f64>,
     forever: Vec<Rec>,
 }
 
 impl BlockRecs {
+    /// Sets `reach` from `finite[from..]` on.
+    fn reach_from(&mut self, from: usize) {
+        self.reach.truncate(from);
+        let mut m = self.reach.last().copied().unwrap_or(f64::NEG_INFINITY);
+        for r in &self.finite[from..] {
+            m = m.max(r.t1);
+            self.reach.push(m);
+        }
+    }
+
     /// Records other than `me`'s whose bounds overlap the open window `(lo, hi)`.
     fn overlapping(&self, me: u32, lo: f64, hi: f64) -> impl Iterator<Item = &Rec> {
-        let finite: &[Rec] = if self.finite.first().is_none_or(|r| r.t0 >= hi) || lo >= self.end {
+        let finite: &[Rec] = if self.finite.first().is_none_or(|r| r.t0 >= hi) || self.reach.last().is_none_or(|&e| lo >= e) {
             &[]
         } else {
-            // Records starting before `lo - longest` end before `lo`.
-            let from = lo - self.longest;
-            &self.finite[self.finite.partition_point(|r| r.t0 <= from)..]
+            // Records before the first reaching past `lo` end before `lo`.
+            &self.finite[self.reach.partition_point(|&e| e <= lo)..]
         };
         let forever = self.forever.iter().filter(move |r| r.robot != me && r.t0 < hi);
         forever.chain(finite.iter().take_while(move |r| r.t0 < hi).filter(move |r| r.t1 > lo && r.robot != me))
@@ -451,8 +460,7 @@ impl Table {
         // Mostly after every record there (no search then).
         let at = if list.finite.last().is_none_or(|x| x.t0 <= r.t0) { list.finite.len() } else { list.finite.partition_point(|x| x.t0 <= r.t0) };
         list.finite.insert(at, r);
-        list.longest = list.longest.max(r.t1 - r.t0);
-        list.end = list.end.max(r.t1);
+        list.reach_from(at);
     }
 
     /// Holds the cells `sweep` (edge `edge`'s, or a sweep of the plan's
@@ -600,7 +608,11 @@ impl Table {
             last = b;
             let list = &mut self.blocks[b as usize];
             let n = list.finite.len() + list.forever.len();
+            let before = list.finite.len();
             list.finite.retain(|r| r.robot != robot);
+            if list.finite.len() < before {
+                list.reach_from(0);
+            }
             list.forever.retain(|r| r.robot != robot);
             self.count -= n - list.finite.len() - list.forever.len();
         }

@@ -347,9 +347,9 @@ enum Cells {
 }
 
 /// One robot's pass through, or stay in, one block of cells: what the
-/// table keeps instead of a hold per cell. A plan of 20 Ackermann robots
-/// crosses about a million cells and 25 thousand blocks; writing a hold
-/// per cell was half of planning them. A cell's own times follow from its
+/// table keeps instead of a hold per cell. An Ackermann robot's plan of
+/// 1-2 km sweeps some 86,000 cells; with a hold per cell, writing the
+/// plans was half of planning 20 of them. A cell's own times follow from its
 /// span when a search asks for them, and most searches never ask: a
 /// block nobody passes at the time is skipped on the record's bounds.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -726,7 +726,7 @@ impl FleetPlanner {
             #[expect(clippy::cast_possible_truncation, reason = "at most MAX_ROBOTS")]
             let me = i as u32;
             let until = self.vacated_by(router, &req.robots[i]);
-            base.stand(&self.grid, cells, 0.0, until, me);
+            base.stand(cells, 0.0, until, me);
         }
         let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells };
         let mut table = self.scratch.take().unwrap_or_else(|| base.clone());
@@ -811,7 +811,7 @@ impl FleetPlanner {
         for (i, f) in &taken {
             table.release(&f.cells(self), robot_id(*i));
             let until = self.vacated_by(inputs.router, &inputs.req.robots[*i]);
-            table.stand(&self.grid, &inputs.start_cells[*i], 0.0, until, robot_id(*i));
+            table.stand(&inputs.start_cells[*i], 0.0, until, robot_id(*i));
         }
         taken
     }
@@ -1100,7 +1100,7 @@ impl FleetPlanner {
             }
         }
         let last = m.path[m.path.len() - 1];
-        table.stand(&self.grid, &self.grid.disc_cells([last.x, last.y]), last.t, f64::INFINITY, id);
+        table.stand(&self.grid.disc_cells([last.x, last.y]), last.t, f64::INFINITY, id);
         Ok(())
     }
 

@@ -507,16 +507,15 @@ impl<'a> Searcher<'a> {
         // moves to where that hold no longer overlaps, and every departure
         // in between is blocked by it too. Repeat until nothing blocks.
         let mut d = t;
-        let push = |d: &mut f64, (block, c, a, b): (u32, u32, f64, f64)| {
-            // Strictly later only: rounding may leave the window touching
-            // the hold it was moved past.
-            match table.latest_overlap_in(block, c, me, *d + a - TIME_MARGIN_S, *d + b + TIME_MARGIN_S) {
-                Some(end) if end - a + TIME_MARGIN_S > *d => {
-                    *d = end - a + TIME_MARGIN_S;
-                    true
-                }
-                _ => false,
+        // Moves `d` past a hold ending at `end` on a cell entered `a` after
+        // departure. Strictly later only: rounding may leave the window
+        // touching the hold it was moved past.
+        let past = |d: &mut f64, a: f64, end: Option<f64>| match end {
+            Some(end) if end - a + TIME_MARGIN_S > *d => {
+                *d = end - a + TIME_MARGIN_S;
+                true
             }
+            _ => false,
         };
         let mut recs = Vec::new();
         loop {
@@ -542,14 +541,8 @@ impl<'a> Searcher<'a> {
                     for sp in spans {
                         let (a, b) = sw.times(sp, v);
                         let (a, b) = (tau + a, tau + b);
-                        // Strictly later only, as in `push`.
-                        match table.latest_among(&recs, sp.cell, d + a - TIME_MARGIN_S, d + b + TIME_MARGIN_S) {
-                            Some(end) if end - a + TIME_MARGIN_S > d => {
-                                d = end - a + TIME_MARGIN_S;
-                                moved = true;
-                            }
-                            _ => {}
-                        }
+                        let end = table.latest_among(&recs, sp.cell, d + a - TIME_MARGIN_S, d + b + TIME_MARGIN_S);
+                        moved |= past(&mut d, a, end);
                         if !(d <= latest && d.is_finite()) {
                             return None;
                         }
@@ -557,7 +550,8 @@ impl<'a> Searcher<'a> {
                 }
             }
             for &c in park_cells {
-                moved |= push(&mut d, (self.fp.grid.block_of(c), c, total, total + stay));
+                let end = table.latest_overlap(c, me, d + total - TIME_MARGIN_S, d + total + stay + TIME_MARGIN_S);
+                moved |= past(&mut d, total, end);
                 if !(d <= latest && d.is_finite()) {
                     return None;
                 }
@@ -891,7 +885,7 @@ impl Found {
         debug_assert_eq!(self.edge_sweeps_len, planner.edge_sweeps.len());
         for ev in &self.events {
             match ev {
-                Event::Stand { cells, from, until, .. } => table.stand(&planner.grid, cells, *from, *until, me),
+                Event::Stand { cells, from, until, .. } => table.stand(cells, *from, *until, me),
                 Event::Move { sweep, depart, speed, .. } => {
                     let edge = match sweep {
                         SweepRef::Edge(e) => Some(*e),

@@ -486,8 +486,8 @@ impl Table {
 
     /// Holds `cells` (sorted or not) from `t0` to `t1` (for ever if
     /// infinite) for `robot`: one record per block.
-    pub(super) fn stand(&mut self, grid: &CellGrid, cells: &[u32], t0: f64, t1: f64, robot: u32) {
-        let mut keyed: Vec<(u32, u32)> = cells.iter().map(|&c| (grid.block_of(c), c)).collect();
+    pub(super) fn stand(&mut self, cells: &[u32], t0: f64, t1: f64, robot: u32) {
+        let mut keyed: Vec<(u32, u32)> = cells.iter().map(|&c| (block_index(c, self.width), c)).collect();
         keyed.sort_unstable();
         keyed.dedup();
         for run in keyed.chunk_by(|a, b| a.0 == b.0) {
@@ -503,11 +503,16 @@ impl Table {
 
     /// Holds one cell from `t0` to `t1` for `robot`.
     pub(super) fn reserve(&mut self, cell: u32, t0: f64, t1: f64, robot: u32) {
-        #[expect(clippy::cast_possible_truncation, reason = "cells fit u32")]
-        let from = self.standing.len() as u32;
-        self.standing.push(cell);
-        let mask = cell_bit(cell, self.width);
-        self.add(block_index(cell, self.width), Rec { t0, t1, depart: t0, speed: 1.0, robot, whole: true, solid: true, mask, cells: Cells::Standing { from, end: from + 1 } });
+        self.stand(&[cell], t0, t1, robot);
+    }
+
+    /// The spans of a record that is not held whole.
+    fn spans_of(&self, r: &Rec) -> &[Span] {
+        match r.cells {
+            Cells::Standing { .. } => unreachable!("standing records hold their cells whole"),
+            Cells::Edge { edge, from, end } => &self.sweeps[edge as usize].spans[from as usize..end as usize],
+            Cells::Own { from, end } => &self.own[from as usize..end as usize],
+        }
     }
 
     /// When record `r` holds `cell` (whose bit is `bit`), if it does.
@@ -518,12 +523,7 @@ impl Table {
         if r.whole {
             return Some(Hold { t0: r.t0, t1: r.t1, robot: r.robot });
         }
-        let spans = match r.cells {
-            Cells::Standing { .. } => unreachable!("standing records hold their cells whole"),
-            Cells::Edge { edge, from, end } => &self.sweeps[edge as usize].spans[from as usize..end as usize],
-            Cells::Own { from, end } => &self.own[from as usize..end as usize],
-        };
-        let sp = &spans[rank(r.mask, bit)];
+        let sp = &self.spans_of(r)[rank(r.mask, bit)];
         debug_assert_eq!(sp.cell, cell);
         let (a, b) = span_times(sp, r.speed);
         Some(Hold { t0: r.depart + a, t1: r.depart + b, robot: r.robot })
@@ -540,11 +540,7 @@ impl Table {
             f(r.t0, r.t1);
             return;
         }
-        let spans = match r.cells {
-            Cells::Standing { .. } => unreachable!("standing records hold their cells whole"),
-            Cells::Edge { edge, from, end } => &self.sweeps[edge as usize].spans[from as usize..end as usize],
-            Cells::Own { from, end } => &self.own[from as usize..end as usize],
-        };
+        let spans = self.spans_of(r);
         while met != 0 {
             let bit = met & met.wrapping_neg();
             met ^= bit;
@@ -553,19 +549,19 @@ impl Table {
         }
     }
 
-    /// The holds on `cell` (of `block`) by robots other than `me` that
-    /// overlap the open window `(lo, hi)` by more than [`OVERLAP_SLACK_S`].
-    fn overlaps(&self, block: u32, cell: u32, me: u32, lo: f64, hi: f64) -> impl Iterator<Item = Hold> {
+    /// The holds on `cell` that `recs` make and that overlap the open
+    /// window `(lo, hi)` by more than [`OVERLAP_SLACK_S`].
+    fn holds_on<'r>(&'r self, recs: impl Iterator<Item = &'r Rec> + 'r, cell: u32, lo: f64, hi: f64) -> impl Iterator<Item = Hold> + 'r {
         let (lo, hi) = (lo + OVERLAP_SLACK_S, hi - OVERLAP_SLACK_S);
         let bit = cell_bit(cell, self.width);
-        self.blocks[block as usize].overlapping(me, lo, hi).filter_map(move |r| self.hold_of(r, cell, bit)).filter(move |h| h.t0 < hi && h.t1 > lo)
+        recs.filter_map(move |r| self.hold_of(r, cell, bit)).filter(move |h| h.t0 < hi && h.t1 > lo)
     }
 
-    /// The latest end of the holds on `cell` (of block `block`) by robots
-    /// other than `me` that overlap the open window `(lo, hi)`, if any
-    /// (infinite for a robot parked there).
-    pub(super) fn latest_overlap_in(&self, block: u32, cell: u32, me: u32, lo: f64, hi: f64) -> Option<f64> {
-        self.overlaps(block, cell, me, lo, hi).map(|h| h.t1).reduce(f64::max)
+    /// The holds on `cell` by robots other than `me` that overlap the open
+    /// window `(lo, hi)` by more than [`OVERLAP_SLACK_S`].
+    fn overlaps(&self, cell: u32, me: u32, lo: f64, hi: f64) -> impl Iterator<Item = Hold> + '_ {
+        let recs = self.blocks[block_index(cell, self.width) as usize].overlapping(me, lo + OVERLAP_SLACK_S, hi - OVERLAP_SLACK_S);
+        self.holds_on(recs, cell, lo, hi)
     }
 
     /// Puts in `out` the records of block `b` by robots other than `me`
@@ -577,23 +573,23 @@ impl Table {
         out.extend(self.blocks[b as usize].overlapping(me, lo + OVERLAP_SLACK_S, hi - OVERLAP_SLACK_S).copied());
     }
 
-    /// As [`Table::latest_overlap_in`], over `recs` (from [`Table::block_records`]
+    /// As [`Table::latest_overlap`], over `recs` (from [`Table::block_records`]
     /// for the cell's block and a window holding this one).
     pub(super) fn latest_among(&self, recs: &[Rec], cell: u32, lo: f64, hi: f64) -> Option<f64> {
-        let (lo, hi) = (lo + OVERLAP_SLACK_S, hi - OVERLAP_SLACK_S);
-        let bit = cell_bit(cell, self.width);
-        recs.iter().filter_map(|r| self.hold_of(r, cell, bit)).filter(|h| h.t0 < hi && h.t1 > lo).map(|h| h.t1).reduce(f64::max)
+        self.holds_on(recs.iter(), cell, lo, hi).map(|h| h.t1).reduce(f64::max)
     }
 
-    /// As [`Table::latest_overlap_in`], the block found from the cell.
+    /// The latest end of the holds on `cell` by robots other than `me`
+    /// that overlap the open window `(lo, hi)`, if any (infinite for a
+    /// robot parked there).
     pub(super) fn latest_overlap(&self, cell: u32, me: u32, lo: f64, hi: f64) -> Option<f64> {
-        self.latest_overlap_in(block_index(cell, self.width), cell, me, lo, hi)
+        self.overlaps(cell, me, lo, hi).map(|h| h.t1).reduce(f64::max)
     }
 
     /// Adds to `out` the robots other than `me` whose holds on `cell`
     /// overlap the open window `(lo, hi)`.
     pub(super) fn overlapping(&self, cell: u32, me: u32, lo: f64, hi: f64, out: &mut Vec<u32>) {
-        out.extend(self.overlaps(block_index(cell, self.width), cell, me, lo, hi).map(|h| h.robot));
+        out.extend(self.overlaps(cell, me, lo, hi).map(|h| h.robot));
     }
 
     /// Drops every record of `robot` in the blocks of `cells`: all it
@@ -607,14 +603,13 @@ impl Table {
             }
             last = b;
             let list = &mut self.blocks[b as usize];
-            let n = list.finite.len() + list.forever.len();
-            let before = list.finite.len();
+            let before = (list.finite.len(), list.forever.len());
             list.finite.retain(|r| r.robot != robot);
-            if list.finite.len() < before {
+            list.forever.retain(|r| r.robot != robot);
+            if list.finite.len() < before.0 {
                 list.reach_from(0);
             }
-            list.forever.retain(|r| r.robot != robot);
-            self.count -= n - list.finite.len() - list.forever.len();
+            self.count -= before.0 + before.1 - list.finite.len() - list.forever.len();
         }
     }
 
@@ -761,7 +756,7 @@ mod tests {
 
     /// The holds on `cell`, of everybody, in the table's order.
     fn holds_on(table: &Table, cell: u32) -> Vec<Hold> {
-        table.overlaps(block_index(cell, table.width), cell, u32::MAX, f64::NEG_INFINITY, f64::INFINITY).collect()
+        table.overlaps(cell, u32::MAX, f64::NEG_INFINITY, f64::INFINITY).collect()
     }
 
     /// An empty 40 m x 40 m grid (no rows), and a table over it whose edges sweep `edges`.
@@ -804,13 +799,13 @@ mod tests {
             t += sweep.duration(v);
             if k == 1 {
                 let stop = grid.disc_cells([14.0, 20.0]);
-                table.stand(&grid, &stop, t, t + 5.0, 1);
+                table.stand(&stop, t, t + 5.0, 1);
                 stop.iter().for_each(|&c| want.entry(c).or_default().push(Hold { t0: t, t1: t + 5.0, robot: 1 }));
                 t += 5.0;
             }
         }
         let park = grid.disc_cells([14.0, 23.0]);
-        table.stand(&grid, &park, t, f64::INFINITY, 1);
+        table.stand(&park, t, f64::INFINITY, 1);
         park.iter().for_each(|&c| want.entry(c).or_default().push(Hold { t0: t, t1: f64::INFINITY, robot: 1 }));
         // Robot 2 crosses the same place later.
         let cross = Sweep::of(&grid, &line([13.0, 15.0], [13.0, 25.0]), 1.0, false);
@@ -846,7 +841,7 @@ mod tests {
     fn a_block_s_records_are_those_of_other_robots_overlapping_the_window() {
         let (grid, mut table) = grid_table(Vec::new());
         let cells = grid.disc_cells([20.0, 20.0]);
-        table.stand(&grid, &cells, 10.0, 20.0, 1);
+        table.stand(&cells, 10.0, 20.0, 1);
         let b = grid.block_of(cells[0]);
         let mut recs = Vec::new();
         let mut found = |me, lo, hi| {
@@ -858,7 +853,7 @@ mod tests {
         assert!(found(2, 20.0, 30.0).is_empty());
         assert!(found(2, 0.0, 10.0).is_empty());
         assert!(table.block_held(b));
-        table.stand(&grid, &cells, 50.0, f64::INFINITY, 3);
+        table.stand(&cells, 50.0, f64::INFINITY, 3);
         table.block_records(b, 2, 60.0, 70.0, &mut recs);
         assert_eq!(recs.iter().map(|r| r.robot).collect::<Vec<_>>(), vec![3]);
         table.block_records(b, 2, 30.0, 40.0, &mut recs);

@@ -12,7 +12,7 @@
 //! Environment: `IMPROVE` (`improve_s`, default the planner's), `ATTEMPTS` (most
 //! priority orders, default 8), `REPS` (plans per fleet), `NOCHECK` (skip
 //! the checker), `TOP` (print the six robots arriving last; with `WAITS`,
-//! also their starts, goals and waits over 20 s), `CELL` (`cell_m`),
+//! also their starts, goals and waits over 20 s), `CONFLICTS` (print the checker's conflicts), `CELL` (`cell_m`),
 //! `SPACING` (the fleet's least spacing, metres; default the planner's
 //! least plus 0.1 m). The time budget is 120 s.
 
@@ -44,6 +44,11 @@ fn main() {
                 Ok(plan) => {
                     let el = t.elapsed().as_secs_f64();
                     let conflicts = if std::env::var_os("NOCHECK").is_some() { Vec::new() } else { check(router.graph(), &plan.plans, &CheckParams::new(planner.separation_m())) };
+                    if std::env::var_os("CONFLICTS").is_some() {
+                        for c in &conflicts {
+                            println!("  conflict {:?} {:?} at {:.1} s ({:.1}, {:.1})", c.kind, c.robots, c.t_s, c.at[0], c.at[1]);
+                        }
+                    }
                     if std::env::var_os("TOP").is_some() {
                         let mut v: Vec<_> = plan.plans.iter().collect();
                         v.sort_by(|a, b| b.arrival_s.total_cmp(&a.arrival_s));

@@ -320,6 +320,57 @@ fn a_deep_headland_gets_a_lane_each_way_and_a_shallow_one_keeps_one() {
     }
 }
 
+/// The corridors whose aisles a route drives along.
+fn aisles_of(g: &NavGraph, route: &Route) -> HashSet<u32> {
+    route.edge_ids.iter().map(|&id| &g.edges[(id as usize) - g.nodes.len()]).filter(|e| e.class == EdgeClass::Aisle).filter_map(|e| e.corridor_id).collect()
+}
+
+#[test]
+fn an_ackermann_vehicle_crosses_the_block_along_the_headland() {
+    let vehicle = VehicleProfile::ackermann();
+    for seed in [1, 2] {
+        let s = scene(Family::Structured, seed);
+        let (g, m) = graph_of(&s, vehicle);
+        let label = format!("structured {seed}");
+        // Lanes along both headlands: a headland edge between the points of
+        // neighbouring corridors, both ways, at nearly every corridor.
+        let along = g.edges.iter().filter(|e| e.class == EdgeClass::Headland).count();
+        assert!(along >= 2 * 2 * (m.corridors.len() - 1) * 3 / 4, "{label}: {along} headland edges for {} corridors", m.corridors.len());
+        // A lane point is passed straight: every path to or from one runs
+        // straight there, so no vehicle turns through it.
+        for e in &g.edges {
+            let straight = |p: Option<&Piece>| matches!(p, Some(l @ Piece::Line { .. }) if l.length() >= 0.45);
+            if g.nodes[e.to as usize].kind == NodeKind::TurnAround {
+                assert!(straight(e.geometry.last()), "{label}: edge {} turns into its lane point", e.id);
+            }
+            if g.nodes[e.from as usize].kind == NodeKind::TurnAround {
+                assert!(straight(e.geometry.first()), "{label}: edge {} turns out of its lane point", e.id);
+            }
+        }
+        // From a tree in the first row to one in the last, and back, either
+        // side of each: the start's aisle, one more to change ends of the
+        // block, the goal's, and at most one detour (an obstacle in the
+        // headland cuts a lane). Weaving round the rows through aisles, as
+        // without lanes, takes an aisle per three corridors crossed: seven
+        // or more here.
+        let router = Router::new(g.clone());
+        let mut buf = router.buffers();
+        let (first, last) = (&m.rows[0], &m.rows[m.rows.len() - 1]);
+        for (from, to) in [(first, last), (last, first)] {
+            for (sa, sb) in [(Side::Left, Side::Left), (Side::Left, Side::Right), (Side::Right, Side::Left), (Side::Right, Side::Right)] {
+                let a = access(&g, from.tree_ids[from.tree_ids.len() / 2], sa);
+                let goal = access(&g, to.tree_ids[to.tree_ids.len() / 2], sb);
+                let start = Pose::new(a.x - 0.5 * a.heading.cos(), a.y - 0.5 * a.heading.sin(), a.heading);
+                let case = format!("{label}: row {} {sa:?} to row {} {sb:?}", from.id, to.id);
+                let route = router.route(&RouteQuery { start, goal: Goal::Pose(goal) }, &mut buf).unwrap_or_else(|e| panic!("{case}: {e}"));
+                check_route(&s, &route, start, goal, &case);
+                let aisles = aisles_of(&g, &route);
+                assert!(aisles.len() <= 4, "{case}: drives {} aisles {aisles:?}, {:.0} m", aisles.len(), route.length_m);
+            }
+        }
+    }
+}
+
 /// Where the geometry ends, driven from `start`.
 fn end_pose(route: &Route, start: Pose) -> Pose {
     route.geometry.iter().fold(start, |p, piece| piece.end_pose(p.heading))

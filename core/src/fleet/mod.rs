@@ -20,13 +20,16 @@
 //! 1. Space: a grid of cells (default [`DEFAULT_CELL_M`]) over the graph. A
 //!    robot is a disc of half the separation; every edge knows the cells it
 //!    sweeps and, as distance driven and pivot time, when along the edge it
-//!    enters and leaves each. Turns (headland Dubins turns, pivots, curved
-//!    joins) hold all their cells for their whole duration: one robot per
-//!    turn area. Cells deep inside a row are dropped, so robots in
-//!    neighbouring aisles do not block each other.
+//!    enters and leaves each. A motion with a pivot (a turn on the spot, a
+//!    join through one) holds all its cells for its whole duration; in any
+//!    other, each run of arcs holds all its cells from the run's start to
+//!    its end (the straights before, between and after are passes): one
+//!    robot per turn area while it turns there. Cells deep inside a row
+//!    are dropped, so robots in neighbouring aisles do not block each other.
 //! 2. Where a robot may wait: at its start, at corridor ends (before
-//!    entering an aisle or before turning) and at turn-around points, never
-//!    inside an aisle or a turn. A search step is therefore a *macro*: from
+//!    entering an aisle or before turning) and at differential drive's
+//!    turn-around points, never inside an aisle or a turn (nor on an
+//!    Ackermann headland lane, which a vehicle reaches out of a turn). A search step is therefore a *macro*: from
 //!    one wait place through the aisle's access points to the next wait
 //!    place (or to the goal), driven without stopping. Its earliest free
 //!    departure is found by moving the departure past every hold that
@@ -107,7 +110,7 @@ use std::collections::{HashMap, HashSet};
 
 use thiserror::Error;
 
-use crate::graph::{NodeKind, Pose};
+use crate::graph::{NodeKind, Pose, VehicleKind};
 use crate::route::{End, Goal, RouteError, Router};
 
 pub use check::{check, CheckParams, Conflict, ConflictKind, DEFAULT_CHECK_STEP_S, DEFAULT_CHECK_TOLERANCE_M};
@@ -472,7 +475,7 @@ impl FleetPlanner {
             return Err(FleetError::Invalid(format!("improve_s is {}, expected 0 or more seconds", params.improve_s)));
         }
         let grid = CellGrid::new(g, params.cell_m, separation);
-        let edge_sweeps = g.edges.iter().map(|e| Sweep::of(&grid, &e.geometry, v.pivot_rate_rad_s, space::is_turn(e.class))).collect();
+        let edge_sweeps = g.edges.iter().map(|e| Sweep::of(&grid, &e.geometry, v.pivot_rate_rad_s)).collect();
         let node_cells = g.nodes.iter().map(|n| grid.disc_cells([n.pose.x, n.pose.y])).collect();
         let n = g.nodes.len();
         let mut in_start = vec![0u32; n + 1];
@@ -535,9 +538,17 @@ impl FleetPlanner {
         self.capacity
     }
 
-    /// Whether a robot may wait at node `n` (corridor ends, turn-around points).
+    /// Whether a robot may wait at node `n`: corridor ends, and turn-around
+    /// points where differential drive pivots. An Ackermann headland lane's
+    /// points are not: a vehicle reaches them out of a turn and often leaves
+    /// into one, and must not stop between the two.
     fn wait_node(router: &Router, n: u32) -> bool {
-        matches!(router.graph().nodes[n as usize].kind, NodeKind::CorridorEnd | NodeKind::TurnAround)
+        let g = router.graph();
+        match g.nodes[n as usize].kind {
+            NodeKind::CorridorEnd => true,
+            NodeKind::TurnAround => g.vehicle.kind == VehicleKind::DifferentialDrive,
+            NodeKind::Access => false,
+        }
     }
 
     /// Checks the request and turns each robot into legs.

@@ -309,7 +309,7 @@ impl<'a> Searcher<'a> {
                 let mut joins = Vec::new();
                 self.router.joins(p, End::Start, &mut pts, &mut joins);
                 let joins = joins.into_iter().map(|j| {
-                    let sw = Sweep::of(grid, &j.pieces, rate, space::turns(&j.pieces));
+                    let sw = Sweep::of(grid, &j.pieces, rate);
                     (j, sw)
                 }).collect();
                 (self.s_place(), p, grid.disc_cells([p.x, p.y]), joins)
@@ -321,7 +321,7 @@ impl<'a> Searcher<'a> {
                 let mut joins = Vec::new();
                 self.router.joins(*p, End::Goal, &mut pts, &mut joins);
                 let joins: Vec<(Join, Sweep)> = joins.into_iter().map(|j| {
-                    let sw = Sweep::of(grid, &j.pieces, rate, space::turns(&j.pieces));
+                    let sw = Sweep::of(grid, &j.pieces, rate);
                     (j, sw)
                 }).collect();
                 let direct = match leg.start {
@@ -329,7 +329,7 @@ impl<'a> Searcher<'a> {
                         let (sn, c) = s.heading.sin_cos();
                         (p.x - s.x) * c + (p.y - s.y) * sn > 0.0 || pieces.is_empty()
                     }).map(|(pieces, _)| {
-                        let sw = Sweep::of(grid, &pieces, rate, space::turns(&pieces));
+                        let sw = Sweep::of(grid, &pieces, rate);
                         (pieces, sw)
                     }),
                     _ => None,

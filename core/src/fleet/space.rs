@@ -7,7 +7,7 @@
 //! Cells deep inside a tree row are dropped: nobody drives there, and two
 //! robots on either side of a row are not in each other's way.
 
-use crate::graph::{dubins::wrap, EdgeClass, NavGraph, Piece, Pose};
+use crate::graph::{dubins::wrap, NavGraph, Piece, Pose};
 use crate::rows::seg_dist;
 
 /// Sampling step along an edge when its cells are collected, metres.
@@ -196,20 +196,37 @@ pub(super) struct Sweep {
     pub(super) length_m: f32,
     /// Time spent pivoting, seconds.
     pub(super) pivot_s: f32,
-    /// The motion is a turn: it holds all its cells for its whole duration.
+    /// The motion is a turn with a pivot: it holds all its cells for its
+    /// whole duration.
     pub(super) hold: bool,
 }
 
 impl Sweep {
     /// Collects the cells of `pieces` (driven from `start`).
-    pub(super) fn of(grid: &CellGrid, pieces: &[Piece], pivot_rate: f32, hold: bool) -> Self {
+    ///
+    /// A motion with a pivot (a turn on the spot, or a join through one)
+    /// holds all its cells for its whole duration. Otherwise each run of
+    /// arcs holds its cells from the run's start to its end, as one area,
+    /// and straights hold theirs as they pass: so a turn area is held by
+    /// one robot at a time while that robot turns in it (the checker's
+    /// rule: a turn is where the heading changes), and the straight runs
+    /// out of and into corridors, or along a headland lane, are followed
+    /// and crossed as other straights are.
+    pub(super) fn of(grid: &CellGrid, pieces: &[Piece], pivot_rate: f32) -> Self {
+        let hold = pieces.iter().any(|p| matches!(p, Piece::Pivot { .. }));
+        let windowed = !hold;
         let mut idx: std::collections::HashMap<u32, usize> = std::collections::HashMap::new();
         let mut spans: Vec<Span> = Vec::new();
+        // Distances and pivot times only grow along a motion, but an arc
+        // run's cells are visited at its start after later cells, so the
+        // bounds are kept as least and greatest.
         let mut visit = |p: [f32; 2], s: f32, pv: f32| {
             grid.disc(p, |c| match idx.get(&c) {
                 Some(&k) => {
-                    spans[k].s_out = s;
-                    spans[k].p_out = pv;
+                    let sp = &mut spans[k];
+                    sp.s_in = sp.s_in.min(s);
+                    sp.s_out = sp.s_out.max(s);
+                    sp.p_out = sp.p_out.max(pv);
                 }
                 None => {
                     idx.insert(c, spans.len());
@@ -217,9 +234,33 @@ impl Sweep {
                 }
             });
         };
+        // Per piece, the distances at which its run of turning pieces
+        // (arcs, and straights too short to sample between them) starts
+        // and ends; `None` for straights.
+        let turning = |p: &Piece| matches!(p, Piece::Arc { .. }) || (matches!(p, Piece::Line { .. }) && p.length() < SAMPLE_STEP_M);
+        let mut runs: Vec<Option<(f32, f32)>> = vec![None; pieces.len()];
+        if windowed {
+            let mut at = 0.0f32;
+            let mut i = 0;
+            while i < pieces.len() {
+                let start = at;
+                let mut j = i;
+                while j < pieces.len() && turning(&pieces[j]) {
+                    at += pieces[j].length();
+                    j += 1;
+                }
+                if j == i {
+                    at += pieces[i].length();
+                    i += 1;
+                } else {
+                    runs[i..j].fill(Some((start, at)));
+                    i = j;
+                }
+            }
+        }
         let (mut s, mut pv) = (0.0f32, 0.0f32);
         let mut pts = Vec::new();
-        for piece in pieces {
+        for (piece, run) in pieces.iter().zip(&runs) {
             match *piece {
                 Piece::Pivot { at, from_heading, to_heading } => {
                     visit(at, s, pv);
@@ -230,11 +271,18 @@ impl Sweep {
                     pts.clear();
                     piece.sample(SAMPLE_STEP_M, &mut pts);
                     let l = piece.length();
-                    #[expect(clippy::cast_precision_loss, reason = "short pieces")]
-                    let n = (pts.len().max(2) - 1) as f32;
-                    for (k, &p) in pts.iter().enumerate() {
+                    if let Some((a, b)) = *run {
+                        for &p in &pts {
+                            visit(p, a, pv);
+                            visit(p, b, pv);
+                        }
+                    } else {
                         #[expect(clippy::cast_precision_loss, reason = "short pieces")]
-                        visit(p, s + l * k as f32 / n, pv);
+                        let n = (pts.len().max(2) - 1) as f32;
+                        for (k, &p) in pts.iter().enumerate() {
+                            #[expect(clippy::cast_precision_loss, reason = "short pieces")]
+                            visit(p, s + l * k as f32 / n, pv);
+                        }
                     }
                     s += l;
                 }
@@ -309,16 +357,6 @@ fn rank(mask: u64, bit: u64) -> usize {
 /// the motion's start at speed `v`.
 fn span_times(sp: &Span, v: f32) -> (f64, f64) {
     (f64::from(sp.s_in / v + sp.p_in), f64::from(sp.s_out / v + sp.p_out))
-}
-
-/// Whether an edge class is a turn (held whole).
-pub(super) fn is_turn(class: EdgeClass) -> bool {
-    class == EdgeClass::Turn
-}
-
-/// Whether a join's pieces turn (any arc or pivot).
-pub(super) fn turns(pieces: &[Piece]) -> bool {
-    pieces.iter().any(|p| !matches!(p, Piece::Line { .. }))
 }
 
 /// One reservation of a cell.
@@ -772,7 +810,7 @@ mod tests {
             bounds: [0.0, 0.0, 40.0, 40.0],
         };
         let grid = CellGrid::new(&g, 0.25, 2.0);
-        let sweeps: std::sync::Arc<[Sweep]> = edges.iter().map(|p| Sweep::of(&grid, p, 1.0, turns(p))).collect();
+        let sweeps: std::sync::Arc<[Sweep]> = edges.iter().map(|p| Sweep::of(&grid, p, 1.0)).collect();
         let table = Table::new(&grid, &sweeps);
         (grid, table)
     }
@@ -785,7 +823,7 @@ mod tests {
         let edges = vec![line([10.0, 20.0], [12.0, 20.0]), vec![Piece::Pivot { at: [14.0, 20.0], from_heading: 0.0, to_heading: 1.5 }]];
         let (grid, mut table) = grid_table(edges);
         let edge = |e: usize| table.sweeps[e].clone();
-        let own = [Sweep::of(&grid, &line([12.0, 20.0], [14.0, 20.0]), 1.0, false), Sweep::of(&grid, &line([14.0, 20.0], [14.0, 23.0]), 1.0, false)];
+        let own = [Sweep::of(&grid, &line([12.0, 20.0], [14.0, 20.0]), 1.0), Sweep::of(&grid, &line([14.0, 20.0], [14.0, 23.0]), 1.0)];
         let moves = [(edge(0), Some(0)), (own[0].clone(), None), (edge(1), Some(1)), (own[1].clone(), None)];
         let v = 0.5f32;
         let mut want: std::collections::HashMap<u32, Vec<Hold>> = std::collections::HashMap::new();
@@ -808,7 +846,7 @@ mod tests {
         table.stand(&park, t, f64::INFINITY, 1);
         park.iter().for_each(|&c| want.entry(c).or_default().push(Hold { t0: t, t1: f64::INFINITY, robot: 1 }));
         // Robot 2 crosses the same place later.
-        let cross = Sweep::of(&grid, &line([13.0, 15.0], [13.0, 25.0]), 1.0, false);
+        let cross = Sweep::of(&grid, &line([13.0, 15.0], [13.0, 25.0]), 1.0);
         table.pass(&cross, None, 40.0, 1.0, 2);
         for sp in &cross.spans {
             let (a, b) = cross.times(sp, 1.0);

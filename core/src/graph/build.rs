@@ -26,6 +26,14 @@ const BRIDGE_RADIUS_M: f32 = 30.0;
 const BRIDGE_CANDIDATES: usize = 16;
 const BRIDGE_RUNS_M: [f32; 5] = [0.0, 2.0, 4.0, 6.0, 8.0];
 const BRIDGE_ROUNDS: usize = 4;
+/// Ackermann headland lanes: how far beyond the run out of a corridor its
+/// outer lane point may lie at most, where the headland reaches further,
+/// metres.
+const LANE_DEPTH_CAP_M: f32 = 8.0;
+/// Ackermann headland lanes: every path to or from a lane point runs this
+/// far straight at the point, so a vehicle passes each point straight
+/// (turning before or after it, never through it), metres.
+const LANE_RUN_M: f32 = 0.5;
 
 /// Builds the navigation graph (see the module docs).
 ///
@@ -469,6 +477,9 @@ impl<'a> Builder<'a> {
         let outs: Vec<[f32; 2]> = self.rows.corridors.iter().map(|c| [self.run_out(c, 0), self.run_out(c, 1)]).collect();
         let mut has_out = vec![false; ends.len()];
         let mut has_in = vec![false; ends.len()];
+        for e in 0..2 {
+            self.ackermann_lanes(&ends, &outs, e, &mut has_out, &mut has_in);
+        }
         for (i, x) in ends.iter().enumerate().filter(|(_, l)| l.exit) {
             for (j, y) in ends.iter().enumerate().filter(|(_, l)| !l.exit && l.end == x.end) {
                 if x.corridor.abs_diff(y.corridor) > self.reach as usize {
@@ -532,6 +543,126 @@ impl<'a> Builder<'a> {
         }
         if !self.access_connected() {
             self.bridge_dead_ends(&ends);
+        }
+    }
+
+    /// Ackermann: lanes along headland end `e` (0 at the corridors' starts),
+    /// with turns from every corridor exit onto them and from them into
+    /// every corridor entry there, so a vehicle crosses the block along the
+    /// headland instead of weaving through aisles.
+    ///
+    /// A lane has a point per corridor on the corridor's line out: the
+    /// outer point as far out as the vehicle's disc stays on free cells
+    /// (the headland's far edge, at most [`LANE_DEPTH_CAP_M`] beyond the
+    /// run out of the corridor), and with `headland_lanes` 2 an inner one a
+    /// lane gap nearer the rows, measured across the headland, where it
+    /// still lies past the run out and is clear. Where a point has both,
+    /// the way along the headland that has the outside on its right keeps
+    /// to the outer lane (right-hand traffic) and the other to the inner;
+    /// elsewhere both ways share the outer point. Consecutive points of a
+    /// way are joined by Dubins paths of the minimum radius (skipping up to
+    /// [`TP_SKIP`] corridors where one does not clear); each corridor exit
+    /// turns onto each way at the nearest of the next `reach` points that a
+    /// clear turn reaches, and each entry is reached likewise from the
+    /// points before it.
+    fn ackermann_lanes(&mut self, ends: &[LaneEnd], outs: &[[f32; 2]], e: usize, has_out: &mut [bool], has_in: &mut [bool]) {
+        let n_corr = self.rows.corridors.len();
+        let hw = self.vehicle.half_width_m();
+        let gap = 2.0 * self.vehicle.pivot_radius_m() + HEADLAND_LANE_GAP_M;
+        let free = |b: &Self, p: [f32; 2]| b.clear(p, hw) && b.grid.is_none_or(|g| g.disc_is_free(p[0], p[1], hw));
+        // Outer point per corridor, and how far out along its line it lies.
+        let mut outer: Vec<Option<([f32; 2], f32)>> = vec![None; n_corr];
+        for (k, c) in self.rows.corridors.iter().enumerate() {
+            let end = &c.ends[e];
+            let (s, co) = end.outward.sin_cos();
+            let lo = outs[k][e];
+            let mut d = end.headland_depth_m.min(lo + LANE_DEPTH_CAP_M);
+            while d >= lo {
+                let p = [end.point[0] + co * d, end.point[1] + s * d];
+                if free(self, p) {
+                    outer[k] = Some((p, d));
+                    break;
+                }
+                d -= TP_STEP_M;
+            }
+        }
+        // The headland's direction at each point (towards higher corridors),
+        // from its neighbours' outer points.
+        let neighbour = |k: usize, up: bool| -> Option<usize> {
+            if up { (k + 1..n_corr.min(k + 1 + TP_SKIP)).find(|&j| outer[j].is_some()) } else { (k.saturating_sub(TP_SKIP)..k).rev().find(|&j| outer[j].is_some()) }
+        };
+        let mut along: Vec<Option<f32>> = vec![None; n_corr];
+        for k in 0..n_corr {
+            let Some((p, _)) = outer[k] else { continue };
+            let a = neighbour(k, false).and_then(|j| outer[j]).map_or(p, |o| o.0);
+            let b = neighbour(k, true).and_then(|j| outer[j]).map_or(p, |o| o.0);
+            if (b[0] - a[0]).hypot(b[1] - a[1]) > 1e-3 {
+                along[k] = Some((b[1] - a[1]).atan2(b[0] - a[0]));
+            }
+        }
+        // Per corridor and way (0 up, 1 down): the lane node there.
+        let mut lane: Vec<[Option<u32>; 2]> = vec![[None, None]; n_corr];
+        for k in 0..n_corr {
+            let (Some((op, d)), Some(h_up)) = (outer[k], along[k]) else { continue };
+            let c = &self.rows.corridors[k];
+            let out = c.ends[e].outward;
+            let (s, co) = out.sin_cos();
+            let sin = (h_up - out).sin();
+            let inner = (self.headland_lanes >= 2 && sin.abs() >= 0.5)
+                .then(|| {
+                    let back = gap / sin.abs();
+                    let ip = [op[0] - co * back, op[1] - s * back];
+                    (d - back >= outs[k][e] && free(self, ip) && self.pieces_clear(&[Piece::Line { from: ip, to: op }], hw)).then_some(ip)
+                })
+                .flatten();
+            // The way up has the outside on its right when outward lies clockwise of it.
+            let up_outer = sin > 0.0;
+            let cid = Some(c.id);
+            for (w, h, is_outer) in [(0, h_up, up_outer), (1, dubins::wrap(h_up + std::f32::consts::PI), !up_outer)] {
+                let p = match inner {
+                    Some(ip) if !is_outer => ip,
+                    _ => op,
+                };
+                lane[k][w] = Some(self.node(Pose::new(p[0], p[1], h), NodeKind::TurnAround, cid));
+            }
+        }
+        // Along each way: to the next point of that way a clear path reaches.
+        for k in 0..n_corr {
+            for (w, up) in [(0, true), (1, false)] {
+                let Some(from) = lane[k][w] else { continue };
+                let next: Vec<usize> = if up { (k + 1..n_corr.min(k + 1 + TP_SKIP)).collect() } else { (k.saturating_sub(TP_SKIP)..k).rev().collect() };
+                for j in next {
+                    let Some(to) = lane[j][w] else { continue };
+                    if let Some(pieces) = self.clear_turn(from, LANE_RUN_M, to, LANE_RUN_M) {
+                        let row = self.rows.corridors[k.min(j)].left_row;
+                        self.edge(from, to, pieces, EdgeClass::Headland, row, None);
+                        break;
+                    }
+                }
+            }
+        }
+        // Turns from each exit onto each way, and from each way into each entry.
+        let reach = self.reach.max(1) as usize;
+        for (i, le) in ends.iter().enumerate().filter(|(_, l)| l.end == e) {
+            let k = le.corridor;
+            let run = outs[k][e];
+            for up in [true, false] {
+                let w = usize::from(!up);
+                // Exits turn onto a way ahead of them; entries are reached from behind.
+                let ahead = le.exit == up;
+                let js: Vec<usize> = if ahead { (k + 1..n_corr.min(k + 1 + reach)).collect() } else { (k.saturating_sub(reach)..k).rev().collect() };
+                for j in js {
+                    let Some(node) = lane[j][w] else { continue };
+                    let turn = if le.exit { self.clear_turn(le.node, run, node, LANE_RUN_M) } else { self.clear_turn(node, LANE_RUN_M, le.node, run) };
+                    if let Some(pieces) = turn {
+                        let (from, to) = if le.exit { (le.node, node) } else { (node, le.node) };
+                        let row = self.rows.corridors[k.min(j)].left_row;
+                        self.edge(from, to, pieces, EdgeClass::Turn, row, None);
+                        if le.exit { has_out[i] = true } else { has_in[i] = true }
+                        break;
+                    }
+                }
+            }
         }
     }
 

@@ -46,6 +46,18 @@
 //!    each corridor's exit to the entries of corridors up to
 //!    `ackermann_reach` away at the same end, kept only where it clears the
 //!    row ends and stays on free cells (it fits the free headland width).
+//!    Along each headland, lanes: a point per corridor on its line out, as
+//!    far out as the vehicle stays on free cells (at most 8 m past the run
+//!    out of the corridor), and with `headland_lanes` 2 a second point a
+//!    lane gap nearer the rows where it fits, the way with the outside on
+//!    its right keeping to the outer (right-hand traffic); elsewhere both
+//!    ways share the outer point. Consecutive points of a way are joined
+//!    by Dubins paths, each exit turns onto each way and each entry is
+//!    reached from it within `ackermann_reach` corridors, and every path
+//!    runs 0.5 m straight at a lane point. A vehicle then crosses the block
+//!    along the headland instead of looping through one aisle after
+//!    another (a route from the first row to the last drives at most three
+//!    aisles: its own, one to change ends of the block, and the goal's).
 //!    A lane end left without a turn (rows ending far apart put the corridor
 //!    end close to the block's edge) leaves or joins its lane at an earlier
 //!    node, up to 25 m in. If the access points are still not all mutually
@@ -245,11 +257,13 @@ pub struct GraphParams {
     /// up to `max(2 * reach, 8)`, only where needed to keep every access point
     /// reachable). Default: [`DEFAULT_ACKERMANN_REACH`].
     pub ackermann_reach: u32,
-    /// Differential drive: lanes along each headland, 1 or 2. With 2, a
-    /// headland deep enough for a second row of turn-around points one
-    /// vehicle pass further out gets one lane per direction (right-hand
-    /// traffic), so robots meet there without one backing off; a headland
-    /// without room keeps one lane for both ways. Default: [`DEFAULT_HEADLAND_LANES`].
+    /// Lanes along each headland, 1 or 2. With 2, a headland deep enough
+    /// for a second lane one vehicle pass (twice the pivot radius plus
+    /// [`HEADLAND_LANE_GAP_M`]) nearer the rows gets one lane per direction
+    /// (right-hand traffic), so robots meet there without one backing off;
+    /// where there is no room one lane serves both ways. For differential
+    /// drive the lanes join turn-around points; for Ackermann, lane points
+    /// that Dubins turns join to every corridor end. Default: [`DEFAULT_HEADLAND_LANES`].
     pub headland_lanes: u8,
 }
 
@@ -293,7 +307,8 @@ pub enum NodeKind {
     Access,
     /// Where a corridor lane meets the headland.
     CorridorEnd,
-    /// A turn-around point in open headland (differential drive pivots here).
+    /// A point in open headland: a turn-around point (differential drive
+    /// pivots here) or a point of an Ackermann headland lane.
     TurnAround,
 }
 

@@ -27,9 +27,9 @@
 //!    robot per turn area while it turns there. Cells deep inside a row
 //!    are dropped, so robots in neighbouring aisles do not block each other.
 //! 2. Where a robot may wait: at its start, at corridor ends (before
-//!    entering an aisle or before turning) and at differential drive's
-//!    turn-around points, never inside an aisle or a turn (nor on an
-//!    Ackermann headland lane, which a vehicle reaches out of a turn). A search step is therefore a *macro*: from
+//!    entering an aisle or before turning) and at headland points
+//!    (turn-around points, Ackermann lane points), never inside an aisle
+//!    or a turn. A search step is therefore a *macro*: from
 //!    one wait place through the aisle's access points to the next wait
 //!    place (or to the goal), driven without stopping. Its earliest free
 //!    departure is found by moving the departure past every hold that
@@ -110,7 +110,7 @@ use std::collections::{HashMap, HashSet};
 
 use thiserror::Error;
 
-use crate::graph::{NodeKind, Pose, VehicleKind};
+use crate::graph::{NodeKind, Pose};
 use crate::route::{End, Goal, RouteError, Router};
 
 pub use check::{check, CheckParams, Conflict, ConflictKind, DEFAULT_CHECK_STEP_S, DEFAULT_CHECK_TOLERANCE_M};
@@ -538,17 +538,11 @@ impl FleetPlanner {
         self.capacity
     }
 
-    /// Whether a robot may wait at node `n`: corridor ends, and turn-around
-    /// points where differential drive pivots. An Ackermann headland lane's
-    /// points are not: a vehicle reaches them out of a turn and often leaves
-    /// into one, and must not stop between the two.
+    /// Whether a robot may wait at node `n`: corridor ends and headland
+    /// points (differential drive's turn-around points, the points of an
+    /// Ackermann headland lane, which every path passes straight).
     fn wait_node(router: &Router, n: u32) -> bool {
-        let g = router.graph();
-        match g.nodes[n as usize].kind {
-            NodeKind::CorridorEnd => true,
-            NodeKind::TurnAround => g.vehicle.kind == VehicleKind::DifferentialDrive,
-            NodeKind::Access => false,
-        }
+        matches!(router.graph().nodes[n as usize].kind, NodeKind::CorridorEnd | NodeKind::TurnAround)
     }
 
     /// Checks the request and turns each robot into legs.

@@ -555,8 +555,9 @@ impl<'a> Builder<'a> {
     /// outer point as far out as the vehicle's disc stays on free cells
     /// (the headland's far edge, at most [`LANE_DEPTH_CAP_M`] beyond the
     /// run out of the corridor), and with `headland_lanes` 2 an inner one a
-    /// lane gap nearer the rows, measured across the headland, where it
-    /// still lies past the run out and is clear. Where a point has both,
+    /// lane gap nearer the rows, measured across the headland, where the
+    /// vehicle's disc there clears the rows' ends and stays on free cells.
+    /// Where a point has both,
     /// the way along the headland that has the outside on its right keeps
     /// to the outer lane (right-hand traffic) and the other to the inner;
     /// elsewhere both ways share the outer point. Consecutive points of a
@@ -612,7 +613,7 @@ impl<'a> Builder<'a> {
                 .then(|| {
                     let back = gap / sin.abs();
                     let ip = [op[0] - co * back, op[1] - s * back];
-                    (d - back >= outs[k][e] && free(self, ip) && self.pieces_clear(&[Piece::Line { from: ip, to: op }], hw)).then_some(ip)
+                    (d - back >= 0.0 && free(self, ip) && self.pieces_clear(&[Piece::Line { from: ip, to: op }], hw)).then_some(ip)
                 })
                 .flatten();
             // The way up has the outside on its right when outward lies clockwise of it.

@@ -301,6 +301,34 @@ fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
 }
 
 #[test]
+fn a_hundred_ackermann_robots_get_a_conflict_free_plan_along_the_headland_lanes() {
+    // The fleet bench's block and fleets for Ackermann robots, which cannot
+    // turn on the spot: they leave an aisle onto a headland lane and turn
+    // off it into another. Before the lanes every route looped through
+    // an aisle per three corridors crossed, robots parked in aisles closed
+    // those loops, and no order found a plan for 100 (nor for 50).
+    use crate::synth::{generate_scene, Family, SceneParams};
+    let scene = generate_scene(&SceneParams { size_m: [215.0, 215.0], ..SceneParams::new(Family::Structured, 11) }).expect("scene");
+    let params = GraphParams { vehicle: VehicleProfile::ackermann(), ..GraphParams::default() };
+    let router = Router::new(scene.truth_nav(0.1, &RowParams::default(), &params).expect("graph").graph);
+    let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 600.0, improve_s: 600.0, ..FleetParams::default() }).expect("planner");
+    // Seed 107 is the bench's fleet: its first order plans it.
+    for seed in [107] {
+        let req = crate::synth::random_fleet(&router, planner.min_spacing_m() + 0.1, 100, seed);
+        assert_eq!(req.robots.len(), 100);
+        let plan = planner.plan(&router, &req).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        assert_eq!(plan.plans.len(), 100);
+        assert_clean(&router, &planner, &plan.plans);
+        let (makespan, bound) = (plan.makespan_s, plan.lower_bound_makespan_s);
+        // 1.445 times the bound; no improvement round is kept.
+        assert!(makespan < 1.5 * bound, "seed {seed}: makespan {makespan:.0} s, bound {bound:.0} s");
+        assert_eq!(plan.attempts, 1, "seed {seed}: the first order's repairs should find the plan");
+        let alone = planner.independent(&router, &req).expect("independent");
+        assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "independent routes of 100 robots should conflict");
+    }
+}
+
+#[test]
 fn cell_lists_sort_the_same_through_the_bitmap() {
     use rand::{RngExt as _, SeedableRng as _};
     let router = block(4, 10, VehicleProfile::differential_drive());

@@ -10,8 +10,9 @@
 //!
 //! `FLEET_ONLY=ackermann/20` (any part of `vehicle/robots` or
 //! `vehicle/prepare`) sets up and times only the instances it names:
-//! setting up the others (the 100 Ackermann robots spend the 30 s budget
-//! and find no plan) takes longer than timing one.
+//! setting up the others (each 100-robot instance plans, checks its plan
+//! and its independent routes before it is timed) takes longer than
+//! timing one.
 
 use std::hint::black_box;
 

@@ -95,12 +95,14 @@
 //! grows exponentially with the number of robots sharing an aisle, which
 //! in an orchard is the common case. Robots that park for good inside
 //! one-way aisles are the hard case for priorities: a robot parked in an
-//! aisle closes it to everyone after it, and an Ackermann robot reaches an
-//! aisle only through another one, so on a crowded block (100 Ackermann
-//! robots on the bench's 1929 trees) most ways cross parked robots and
-//! the repairs do not converge; a plan would have to schedule every
-//! parking after every pass through its aisle, jointly. [`check`]
-//! verifies plans independently by simulating them in time.
+//! aisle closes it to everyone after it. On a crowded block (100 robots on
+//! the bench's 1929 trees) robots that must wait long, for an aisle to
+//! clear or behind another in their start aisle, have few places to wait
+//! clear of others' ways, and the makespan there is 1.2-1.5 times the
+//! bound. Ackermann fleets need the graph's headland lanes: without them
+//! every route looped through an aisle per three corridors, parked robots
+//! closed those loops, and 50 robots got no plan. [`check`] verifies plans
+//! independently by simulating them in time.
 
 mod check;
 mod search;

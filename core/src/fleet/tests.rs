@@ -313,19 +313,18 @@ fn a_hundred_ackermann_robots_get_a_conflict_free_plan_along_the_headland_lanes(
     let router = Router::new(scene.truth_nav(0.1, &RowParams::default(), &params).expect("graph").graph);
     let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 600.0, improve_s: 600.0, ..FleetParams::default() }).expect("planner");
     // Seed 107 is the bench's fleet: its first order plans it.
-    for seed in [107] {
-        let req = crate::synth::random_fleet(&router, planner.min_spacing_m() + 0.1, 100, seed);
-        assert_eq!(req.robots.len(), 100);
-        let plan = planner.plan(&router, &req).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
-        assert_eq!(plan.plans.len(), 100);
-        assert_clean(&router, &planner, &plan.plans);
-        let (makespan, bound) = (plan.makespan_s, plan.lower_bound_makespan_s);
-        // 1.445 times the bound; no improvement round is kept.
-        assert!(makespan < 1.5 * bound, "seed {seed}: makespan {makespan:.0} s, bound {bound:.0} s");
-        assert_eq!(plan.attempts, 1, "seed {seed}: the first order's repairs should find the plan");
-        let alone = planner.independent(&router, &req).expect("independent");
-        assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "independent routes of 100 robots should conflict");
-    }
+    let seed = 107;
+    let req = crate::synth::random_fleet(&router, planner.min_spacing_m() + 0.1, 100, seed);
+    assert_eq!(req.robots.len(), 100);
+    let plan = planner.plan(&router, &req).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+    assert_eq!(plan.plans.len(), 100);
+    assert_clean(&router, &planner, &plan.plans);
+    let (makespan, bound) = (plan.makespan_s, plan.lower_bound_makespan_s);
+    // 1.445 times the bound; no improvement round is kept.
+    assert!(makespan < 1.5 * bound, "seed {seed}: makespan {makespan:.0} s, bound {bound:.0} s");
+    assert_eq!(plan.attempts, 1, "seed {seed}: the first order's repairs should find the plan");
+    let alone = planner.independent(&router, &req).expect("independent");
+    assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "independent routes of 100 robots should conflict");
 }
 
 #[test]

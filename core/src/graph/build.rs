@@ -557,10 +557,10 @@ impl<'a> Builder<'a> {
     /// run out of the corridor), and with `headland_lanes` 2 an inner one a
     /// lane gap nearer the rows, measured across the headland, where the
     /// vehicle's disc there clears the rows' ends and stays on free cells.
-    /// Where a point has both,
-    /// the way along the headland that has the outside on its right keeps
-    /// to the outer lane (right-hand traffic) and the other to the inner;
-    /// elsewhere both ways share the outer point. Consecutive points of a
+    /// Where a point has both, the way along the headland that has the
+    /// outside on its right keeps to the outer lane (right-hand traffic)
+    /// and the other to the inner; elsewhere both ways share the outer
+    /// point. Consecutive points of a
     /// way are joined by Dubins paths of the minimum radius (skipping up to
     /// [`TP_SKIP`] corridors where one does not clear); each corridor exit
     /// turns onto each way at the nearest of the next `reach` points that a
@@ -649,7 +649,8 @@ impl<'a> Builder<'a> {
             let run = outs[k][e];
             for up in [true, false] {
                 let w = usize::from(!up);
-                // Exits turn onto a way ahead of them; entries are reached from behind.
+                // An exit turns onto a way at the points that way runs on to;
+                // an entry is reached from the points the way comes from.
                 let ahead = le.exit == up;
                 let js: Vec<usize> = if ahead { (k + 1..n_corr.min(k + 1 + reach)).collect() } else { (k.saturating_sub(reach)..k).rev().collect() };
                 for j in js {

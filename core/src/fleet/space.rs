@@ -797,6 +797,40 @@ mod tests {
         table.overlaps(cell, u32::MAX, f64::NEG_INFINITY, f64::INFINITY).collect()
     }
 
+    #[test]
+    fn a_run_of_arcs_holds_its_area_from_start_to_end_and_straights_pass() {
+        use std::f32::consts::{FRAC_PI_2, FRAC_PI_4};
+        let (grid, _) = grid_table(Vec::new());
+        let line = |a: [f32; 2], b: [f32; 2]| vec![Piece::Line { from: a, to: b }];
+        // 4 m straight, a quarter turn left of radius 2 m (from 4 m to
+        // 4 + pi m driven), 4 m straight: a Dubins path's shape.
+        let mut pieces = line([10.0, 20.0], [14.0, 20.0]);
+        pieces.push(Piece::Arc { centre: [14.0, 22.0], radius: 2.0, start_angle: -FRAC_PI_2, sweep: FRAC_PI_2 });
+        pieces.extend(line([16.0, 22.0], [16.0, 26.0]));
+        let sw = Sweep::of(&grid, &pieces, 1.0);
+        assert!(!sw.hold, "a motion without a pivot is not held whole");
+        let (a, b) = (4.0, 4.0 + std::f32::consts::PI);
+        let span = |c: u32| *sw.spans.iter().find(|sp| sp.cell == c).expect("a swept cell has a span");
+        // Every cell the arc's middle covers is held from the arc's start to its end.
+        let mid = [14.0 + 2.0 * FRAC_PI_4.cos(), 22.0 - 2.0 * FRAC_PI_4.sin()];
+        for c in grid.disc_cells(mid) {
+            let sp = span(c);
+            assert!(sp.s_in <= a + 1e-4 && sp.s_out >= b - 1e-4, "cell {c} near the arc's middle is held over {:.2}-{:.2} m, not the arc's {a:.2}-{b:.2}", sp.s_in, sp.s_out);
+        }
+        // Cells at the first straight's start are passed and left long
+        // before the arc; cells at the last straight's end are entered long after it.
+        for c in grid.disc_cells([10.0, 20.0]) {
+            assert!(span(c).s_out < a - 1.5, "cell {c} at the start is held until {:.2} m", span(c).s_out);
+        }
+        for c in grid.disc_cells([16.0, 26.0]) {
+            assert!(span(c).s_in > b + 1.5, "cell {c} at the end is held from {:.2} m", span(c).s_in);
+        }
+        // A pivot holds the whole motion.
+        let mut pivoting = line([10.0, 20.0], [14.0, 20.0]);
+        pivoting.push(Piece::Pivot { at: [14.0, 20.0], from_heading: 0.0, to_heading: FRAC_PI_2 });
+        assert!(Sweep::of(&grid, &pivoting, 1.0).hold);
+    }
+
     /// An empty 40 m x 40 m grid (no rows), and a table over it whose edges sweep `edges`.
     fn grid_table(edges: Vec<Vec<Piece>>) -> (CellGrid, Table) {
         let g = NavGraph {

@@ -214,7 +214,6 @@ impl Sweep {
     /// and crossed as other straights are.
     pub(super) fn of(grid: &CellGrid, pieces: &[Piece], pivot_rate: f32) -> Self {
         let hold = pieces.iter().any(|p| matches!(p, Piece::Pivot { .. }));
-        let windowed = !hold;
         let mut idx: std::collections::HashMap<u32, usize> = std::collections::HashMap::new();
         let mut spans: Vec<Span> = Vec::new();
         // Distances and pivot times only grow along a motion, but an arc
@@ -239,24 +238,14 @@ impl Sweep {
         // and ends; `None` for straights.
         let turning = |p: &Piece| matches!(p, Piece::Arc { .. }) || (matches!(p, Piece::Line { .. }) && p.length() < SAMPLE_STEP_M);
         let mut runs: Vec<Option<(f32, f32)>> = vec![None; pieces.len()];
-        if windowed {
-            let mut at = 0.0f32;
-            let mut i = 0;
-            while i < pieces.len() {
-                let start = at;
-                let mut j = i;
-                while j < pieces.len() && turning(&pieces[j]) {
-                    at += pieces[j].length();
-                    j += 1;
-                }
-                if j == i {
-                    at += pieces[i].length();
-                    i += 1;
-                } else {
-                    runs[i..j].fill(Some((start, at)));
-                    i = j;
-                }
+        let (mut at, mut i) = (0.0f32, 0);
+        while !hold && i < pieces.len() {
+            let j = i + pieces[i..].iter().take_while(|p| turning(p)).count().max(1);
+            let end = at + pieces[i..j].iter().map(Piece::length).sum::<f32>();
+            if turning(&pieces[i]) {
+                runs[i..j].fill(Some((at, end)));
             }
+            (at, i) = (end, j);
         }
         let (mut s, mut pv) = (0.0f32, 0.0f32);
         let mut pts = Vec::new();

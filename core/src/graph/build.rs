@@ -589,9 +589,7 @@ impl<'a> Builder<'a> {
         }
         // The headland's direction at each point (towards higher corridors),
         // from its neighbours' outer points.
-        let neighbour = |k: usize, up: bool| -> Option<usize> {
-            if up { (k + 1..n_corr.min(k + 1 + TP_SKIP)).find(|&j| outer[j].is_some()) } else { (k.saturating_sub(TP_SKIP)..k).rev().find(|&j| outer[j].is_some()) }
-        };
+        let neighbour = |k: usize, up: bool| beyond(k, up, n_corr, TP_SKIP).into_iter().find(|&j| outer[j].is_some());
         let mut along: Vec<Option<f32>> = vec![None; n_corr];
         for k in 0..n_corr {
             let Some((p, _)) = outer[k] else { continue };
@@ -631,8 +629,7 @@ impl<'a> Builder<'a> {
         for k in 0..n_corr {
             for (w, up) in [(0, true), (1, false)] {
                 let Some(from) = lane[k][w] else { continue };
-                let next: Vec<usize> = if up { (k + 1..n_corr.min(k + 1 + TP_SKIP)).collect() } else { (k.saturating_sub(TP_SKIP)..k).rev().collect() };
-                for j in next {
+                for j in beyond(k, up, n_corr, TP_SKIP) {
                     let Some(to) = lane[j][w] else { continue };
                     if let Some(pieces) = self.clear_turn(from, LANE_RUN_M, to, LANE_RUN_M) {
                         let row = self.rows.corridors[k.min(j)].left_row;
@@ -651,9 +648,7 @@ impl<'a> Builder<'a> {
                 let w = usize::from(!up);
                 // An exit turns onto a way at the points that way runs on to;
                 // an entry is reached from the points the way comes from.
-                let ahead = le.exit == up;
-                let js: Vec<usize> = if ahead { (k + 1..n_corr.min(k + 1 + reach)).collect() } else { (k.saturating_sub(reach)..k).rev().collect() };
-                for j in js {
+                for j in beyond(k, le.exit == up, n_corr, reach) {
                     let Some(node) = lane[j][w] else { continue };
                     let turn = if le.exit { self.clear_turn(le.node, run, node, LANE_RUN_M) } else { self.clear_turn(node, LANE_RUN_M, le.node, run) };
                     if let Some(pieces) = turn {
@@ -802,6 +797,12 @@ impl<'a> Builder<'a> {
         }
         self.g
     }
+}
+
+/// Up to `span` corridor indices past `k` (below `n`), nearest first:
+/// higher ones when `up`, else lower ones.
+fn beyond(k: usize, up: bool, n: usize, span: usize) -> Vec<usize> {
+    if up { (k + 1..n.min(k + 1 + span)).collect() } else { (k.saturating_sub(span)..k).rev().collect() }
 }
 
 /// Distance from `p` to `line`, and how far `p` lies beyond the nearer end

@@ -12,7 +12,8 @@
 //! Environment: `IMPROVE` (`improve_s`, default the planner's), `ATTEMPTS` (most
 //! priority orders, default 8), `REPS` (plans per fleet), `NOCHECK` (skip
 //! the checker), `TOP` (print the six robots arriving last; with `WAITS`,
-//! also their starts, goals and waits over 20 s), `CONFLICTS` (print the checker's conflicts), `CELL` (`cell_m`),
+//! also their starts, goals and waits over 20 s), `SHOW` (robot ids,
+//! comma-separated: print those robots instead of the last six), `CONFLICTS` (print the checker's conflicts), `CELL` (`cell_m`),
 //! `SPACING` (the fleet's least spacing, metres; default the planner's
 //! least plus 0.1 m). The time budget is 120 s.
 
@@ -35,9 +36,22 @@ fn main() {
     let defaults = FleetParams::default();
     let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 120.0, max_attempts: attempts, cell_m: env_or("CELL", defaults.cell_m), improve_s: env_or("IMPROVE", defaults.improve_s), ..defaults }).expect("planner");
     let reps: usize = env_or("REPS", 1);
+    if let Ok(ids) = std::env::var("ALONE") {
+        let req = random_fleet(&router, planner.min_spacing_m() + 0.1, n, seeds[0]);
+        let ind = planner.independent(&router, &req).expect("independent");
+        for p in ind.iter().filter(|p| ids.split(',').any(|s| s == p.robot)) {
+            let pts: Vec<String> = p.path.iter().step_by(40).map(|s| format!("({:.0},{:.0} {:.0}s)", s.x, s.y, s.t)).collect();
+            println!("{} alone {:.0} s: {}", p.robot, p.total_time_s, pts.join(" "));
+        }
+        return;
+    }
     for seed in seeds {
         let spacing = env_or("SPACING", planner.min_spacing_m() + 0.1);
-        let req = random_fleet(&router, spacing, n, seed);
+        let mut req = random_fleet(&router, spacing, n, seed);
+        if let Ok(sub) = std::env::var("SUBSET") {
+            let keep: Vec<String> = sub.split(',').map(|s| format!("robot-{s}")).collect();
+            req.robots.retain(|r| keep.contains(&r.id));
+        }
         for _ in 0..reps {
             let t = Instant::now();
             match planner.plan(&router, &req) {
@@ -49,10 +63,12 @@ fn main() {
                             println!("  conflict {:?} {:?} at {:.1} s ({:.1}, {:.1})", c.kind, c.robots, c.t_s, c.at[0], c.at[1]);
                         }
                     }
-                    if std::env::var_os("TOP").is_some() {
+                    if std::env::var_os("TOP").is_some() || std::env::var_os("SHOW").is_some() {
                         let mut v: Vec<_> = plan.plans.iter().collect();
                         v.sort_by(|a, b| b.arrival_s.total_cmp(&a.arrival_s));
-                        for p in v.iter().take(6) {
+                        let show = std::env::var("SHOW").unwrap_or_default();
+                        let shown: Vec<_> = if show.is_empty() { v.into_iter().take(6).collect() } else { v.into_iter().filter(|p| show.split(',').any(|s| s == p.robot)).collect() };
+                        for p in shown {
                             let pos = plan.order.iter().position(|r| r == &p.robot).expect("every robot is in the order");
                             println!("  {} arrives {:.0} s, alone {:.0} s, waits {:.0} s in {} waits, order {pos}", p.robot, p.arrival_s, p.independent_s, p.wait_s, p.waits.len());
                             if std::env::var_os("WAITS").is_some() {
@@ -60,6 +76,24 @@ fn main() {
                                 println!("    start ({:.1}, {:.1}) goal {:?} length {:.0} m", r.start.x, r.start.y, r.goals, p.length_m);
                                 for w in p.waits.iter().filter(|w| w.until_s - w.from_s > 20.0) {
                                     println!("    wait at ({:.1}, {:.1}) {:.0}-{:.0} s", w.pose.x, w.pose.y, w.from_s, w.until_s);
+                                }
+                                // Who is on its way after its longest wait, while it waits.
+                                if let Some(w) = p.waits.iter().max_by(|a, b| (a.until_s - a.from_s).total_cmp(&(b.until_s - b.from_s))) {
+                                    let after: Vec<_> = p.path.iter().filter(|s| s.t >= w.until_s).collect();
+                                    for q in plan.plans.iter().filter(|q| q.robot != p.robot) {
+                                        let near: Vec<f64> = q.path.iter().filter(|s| s.t >= w.from_s && s.t <= p.arrival_s && after.iter().any(|a| (s.x - a.x).hypot(s.y - a.y) < planner.separation_m() + 0.5)).map(|s| s.t).collect();
+                                        if let (Some(a), Some(b)) = (near.first(), near.last()) {
+                                            println!("    {} on its way after its longest wait {a:.0}-{b:.0} s", q.robot);
+                                        }
+                                    }
+                                }
+                                // Who passes near its goal, and when last.
+                                let goal = p.path.last().expect("a path");
+                                for q in plan.plans.iter().filter(|q| q.robot != p.robot) {
+                                    let near: Vec<f64> = q.path.iter().filter(|s| (s.x - goal.x).hypot(s.y - goal.y) < planner.separation_m()).map(|s| s.t).collect();
+                                    if let (Some(a), Some(b)) = (near.first(), near.last()) {
+                                        println!("    {} near its goal {a:.0}-{b:.0} s", q.robot);
+                                    }
                                 }
                             }
                         }

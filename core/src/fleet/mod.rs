@@ -49,7 +49,9 @@
 //! 4. Priorities: Kahn's order on "must go before" from the routes every
 //!    robot would drive alone (see `Priorities`). A robot parking on the
 //!    stretch into another's goal, which that one cannot drive round, comes
-//!    after it (in one aisle, the deepest goal is reached first); one
+//!    after it (in one aisle, the deepest goal is reached first), and so
+//!    does one standing ahead of another in that one's start aisle and
+//!    parking on its way (both are then critical, below); one
 //!    parking anywhere else on another's way comes after it where the
 //!    rules allow, waiting for it to pass rather than sending it round, and
 //!    so does one whose way passes another's start, unless it is critical
@@ -74,7 +76,10 @@
 //!    next order), and robots ahead of the first change in the new order
 //!    keep their plans. Up to [`FleetParams::max_attempts`] orders.
 //! 6. Improvement (large-neighbourhood search on the makespan): once every
-//!    robot has a plan, the robot arriving last is planned again first,
+//!    robot has a plan, the robot arriving last is searched again against
+//!    the others' plans (planned before repairs moved others, it may wait
+//!    for robots no longer in its way); if that does not bring it in
+//!    earlier, it is planned again first,
 //!    with the robots its plan alone would meet taken out; they are
 //!    planned again after it (old plans kept where they fit, repairs as in
 //!    step 5). A round is kept only if every robot has a plan and the
@@ -967,6 +972,12 @@ impl FleetPlanner {
             // Every robot planned again must arrive before this, or the
             // round is lost anyway.
             let deadline = before - IMPROVE_MIN_S;
+            // Alone first: planned before later repairs moved others, its
+            // plan may wait for robots no longer in its way.
+            if self.try_round(inputs, table, found, planned, &[last], deadline, &over).is_ok() {
+                kept += 1;
+                continue;
+            }
             let met = alone[last].found.meets(table, robot_id(last), self);
             let mut group = vec![last];
             group.extend(planned.iter().copied().filter(|&i| i != last && met.binary_search(&robot_id(i)).is_ok()));
@@ -1171,6 +1182,25 @@ struct Alone {
 ///   putting a robot standing ahead of another in its start aisle after
 ///   that one planned three of the four, and left one of four 20-robot
 ///   Ackermann fleets without a plan.
+/// - Pinned pairs, hard: a robot standing ahead of another in that one's
+///   start aisle (on its way out) and parking further on its way comes
+///   after it, and both are critical (below). The one behind cannot pass
+///   the one ahead in a one-way aisle, nor pass its goal once it parks:
+///   the one ahead must drive out first, let it by (waiting off its way or
+///   looping round) and come back. Planned late, in a crowded table, it
+///   found no such way: on the fleet bench's Ackermann block such pairs
+///   left robots without a plan in the first order (robots 27 and 29 of
+///   the bench's fleet, whose repairs took each other out in turn), or
+///   queued the one behind at its start for 392 s (robots 67 and 19, then
+///   the makespan). Over 21 fleets of 100 Ackermann robots (`fleet_probe
+///   ack 100`, seeds 107 and 1-20, default budget) the median makespan
+///   fell from 1.254 to 1.122 times its bound and fleets within 25% of
+///   it went from 10 to 18 (median plan time 1.51 and 1.52 s), with this
+///   rule and the improvement's first step (a search of the last robot
+///   alone); the rule without making the pair critical left two of
+///   eleven fleets without a plan, and as a soft rule one. Over the same
+///   seeds with differential drive: median 1.233 to 1.220, 11 fleets
+///   within 25% both times.
 /// - Learnt: when a robot finds no plan, it goes before each robot planned
 ///   ahead of it that parks on its way alone; robots with no such blocker
 ///   gain rank instead.
@@ -1224,23 +1254,34 @@ impl Priorities {
         let starting_on_route: Vec<Vec<u32>> = alone.iter().map(|a| on(&starts, &a.route)).collect();
         let starting_on_exit: Vec<Vec<u32>> = alone.iter().map(|a| on(&starts, &a.exit)).collect();
         let (mut after, mut soft_after) = (vec![Vec::new(); n], vec![Vec::new(); n]);
+        let mut pinned = vec![false; n];
         for i in 0..n {
             let id = robot_id(i);
             // i's way passes j's start beyond i's own start aisle.
             let passes = |j: usize| starting_on_route[i].contains(&robot_id(j)) && !starting_on_exit[i].contains(&robot_id(j));
             for j in (0..n).filter(|&j| j != i) {
-                // i parks on the stretch into j's goal: hard; on j's way, or
-                // i passes j's start: soft.
+                // i parks on the stretch into j's goal, or on j's way while
+                // standing ahead of j in j's start aisle: hard (the second
+                // also makes both critical); on j's way otherwise, or i
+                // passes j's start: soft.
+                let on_way = parked_on_route[j].contains(&id);
                 if parked_on_enter[j].contains(&id) {
                     after[j].push(i);
-                } else if parked_on_route[j].contains(&id) || passes(j) {
+                } else if on_way && starting_on_exit[j].contains(&id) {
+                    after[j].push(i);
+                    (pinned[i], pinned[j]) = (true, true);
+                } else if on_way || passes(j) {
                     soft_after[j].push(i);
                 }
             }
         }
         let times: Vec<f64> = alone.iter().map(|a| a.plan.total_time_s).collect();
         let arrivals: Vec<f64> = alone.iter().map(|a| a.found.arrival()).collect();
-        Self::with_rules(after, soft_after, &times, &arrivals)
+        let mut rules = Self::with_rules(after, soft_after, &times, &arrivals);
+        for (c, p) in rules.critical.iter_mut().zip(pinned) {
+            *c |= p;
+        }
+        rules
     }
 
     /// From the rules (`after[j]`, `soft_after[j]`: the robots that must,

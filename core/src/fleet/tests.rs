@@ -266,9 +266,8 @@ fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
     // first order succeeds. In seed
     // 110 two robots queued behind others in their start aisles must leave
     // before an earlier robot drives through their starts; no order found
-    // a plan until the repair took that robot out as well. Its improvement
-    // rounds fail at the first try and succeed at the second. Seed 113
-    // shows rounds that succeed at the first. The improvement
+    // a plan until the repair took that robot out as well. Seeds 110 and
+    // 113 show improvement rounds that are kept. The improvement
     // budget is generous too, so its rounds end only when one fails or the
     // makespan nears its bound: the same rounds on every machine.
     let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 600.0, improve_s: 600.0, ..FleetParams::default() }).expect("planner");
@@ -282,19 +281,19 @@ fn a_hundred_robots_parking_in_one_way_aisles_get_a_conflict_free_plan() {
         let rounds = plan.improve_rounds;
         if seed == 107 {
             assert_eq!(plan.attempts, 1, "seed {seed}: the first order's repairs should find the plan");
-            // 1.233 times the bound at the first plan (1.532 before
-            // critical robots went first), 1.212 after the rounds.
+            // 1.201 times the bound at the first plan (1.233 before pairs
+            // in one start aisle were pinned, 1.532 before critical robots
+            // went first), 1.143 after the rounds.
             assert!(makespan < 1.25 * bound, "seed {seed}: makespan {makespan:.0} s, bound {bound:.0} s");
             let alone = planner.independent(&router, &req).expect("independent");
             assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "independent routes of 100 robots should conflict");
         }
         if seed == 110 {
-            // From 1.686 times the bound to 1.446; without the second tries
-            // no round is kept.
+            // From 1.424 times the bound to 1.278.
             assert!(rounds >= 1 && makespan < first - 100.0, "seed {seed}: {rounds} rounds, makespan {makespan:.0} s from {first:.0} s");
         }
         if seed == 113 {
-            // From 1.234 times the bound to 1.115 in 4 rounds.
+            // From 1.234 times the bound to 1.078 in 5 rounds.
             assert!(makespan < first - 60.0 && makespan < 1.2 * bound, "seed {seed}: makespan {makespan:.0} s from {first:.0} s, bound {bound:.0} s after {rounds} rounds");
         }
     }
@@ -320,8 +319,10 @@ fn a_hundred_ackermann_robots_get_a_conflict_free_plan_along_the_headland_lanes(
     assert_eq!(plan.plans.len(), 100);
     assert_clean(&router, &planner, &plan.plans);
     let (makespan, bound) = (plan.makespan_s, plan.lower_bound_makespan_s);
-    // 1.445 times the bound; no improvement round is kept.
-    assert!(makespan < 1.5 * bound, "seed {seed}: makespan {makespan:.0} s, bound {bound:.0} s");
+    // The first plan 1.455 times the bound; improvement rounds bring it to
+    // 1.08 (robot-19's queue in its start aisle goes with the first round).
+    assert!(plan.first_makespan_s < 1.5 * bound, "seed {seed}: first makespan {:.0} s, bound {bound:.0} s", plan.first_makespan_s);
+    assert!(makespan <= 1.25 * bound, "seed {seed}: makespan {makespan:.0} s, bound {bound:.0} s");
     assert_eq!(plan.attempts, 1, "seed {seed}: the first order's repairs should find the plan");
     let alone = planner.independent(&router, &req).expect("independent");
     assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "independent routes of 100 robots should conflict");
@@ -405,4 +406,39 @@ fn critical_robots_break_soft_rules_but_not_hard_ones() {
     // holds for a critical robot, which then goes next.
     let p = Priorities::with_rules(vec![vec![1], vec![], vec![]], none(), &[370.0, 500.0, 360.0], &[370.0, 500.0, 360.0]);
     assert_eq!(p.order(), vec![0, 1, 2]);
+}
+
+#[test]
+fn a_robot_ahead_in_the_start_aisle_parking_on_the_way_of_the_one_behind_lets_it_out_first() {
+    // Ackermann robots in corridor 2 (one way, +x): `ahead` parks a few
+    // trees on, on the way out of `behind`, which goes to corridor 3. The
+    // one behind cannot pass the one ahead in the aisle, and once the one
+    // ahead parks it cannot get out: so it goes first, and the one ahead
+    // drives out and round, back to its goal after the other has passed.
+    // Both are planned early (critical), while the table leaves room for
+    // that loop; on the bench's Ackermann block three fleets in four had
+    // such a pair, and the one ahead found no way round when planned late.
+    let router = block(4, 10, VehicleProfile::ackermann());
+    let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+    let ahead = robot("ahead", behind(&router, 15, Side::Left), vec![Goal::Tree { tree_id: 18, side: Side::Left }]);
+    let back = robot("behind", behind(&router, 12, Side::Left), vec![Goal::Tree { tree_id: 24, side: Side::Left }]);
+    // A third robot with a long round of goals, clear of the aisle: alone,
+    // it would be the only critical robot.
+    let round = [(2, Side::Right), (38, Side::Left), (5, Side::Right), (33, Side::Left), (2, Side::Right)];
+    let far = robot("far", behind(&router, 31, Side::Right), round.iter().map(|&(tree_id, side)| Goal::Tree { tree_id, side }).collect());
+    let req = FleetRequest { robots: vec![ahead, back, far], moving: Vec::new() };
+    let legs = planner.prepare(&router, &req).expect("legs");
+    let (_, alone) = planner.contexts_alone(&router, &req, &legs).expect("alone");
+    assert!(alone[2].plan.total_time_s > 1.25 * alone[0].plan.total_time_s.max(alone[1].plan.total_time_s), "the third robot's route should be the longest by far: {:?}", alone.iter().map(|a| a.plan.total_time_s).collect::<Vec<_>>());
+    let p = Priorities::new(&alone, planner.grid.len());
+    assert_eq!(p.after[1], vec![0], "the robot ahead must come after the one behind");
+    assert!(p.after[0].is_empty() && p.after[2].is_empty());
+    assert_eq!(p.critical, vec![true, true, true], "the pair is planned early, with the critical robots");
+    let plan = planner.plan(&router, &req).expect("plan");
+    assert_clean(&router, &planner, &plan.plans);
+    let pos = |id: &str| plan.order.iter().position(|r| r == id).expect("in the order");
+    assert!(pos("behind") < pos("ahead"), "order {:?}", plan.order);
+    // The robot ahead loops round: its way is longer than alone.
+    let ahead_plan = &plan.plans[0];
+    assert!(ahead_plan.length_m > alone[0].plan.length_m + 20.0, "ahead drove {:.0} m, {:.0} m alone", ahead_plan.length_m, alone[0].plan.length_m);
 }

@@ -15,7 +15,12 @@
 //! also their starts, goals and waits over 20 s), `SHOW` (robot ids,
 //! comma-separated: print those robots instead of the last six), `CONFLICTS` (print the checker's conflicts), `CELL` (`cell_m`),
 //! `SPACING` (the fleet's least spacing, metres; default the planner's
-//! least plus 0.1 m). The time budget is 120 s.
+//! least plus 0.1 m), `SUBSET` (robot numbers, comma-separated: plan only
+//! those robots of the fleet), `ALONE` (robot ids: print their routes
+//! alone, every 40th pose, and stop). With `WAITS`, each robot shown also
+//! lists the robots on its way after its longest wait while it waits or
+//! drives there, and those that pass near its goal. The time budget is
+//! 120 s.
 
 use std::time::Instant;
 use orchard_core::fleet::{check, CheckParams, FleetParams, FleetPlanner};

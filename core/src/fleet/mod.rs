@@ -135,7 +135,12 @@ pub const DEFAULT_MAX_STATES: usize = 200_000;
 /// Default most wall-clock time one plan may take, seconds.
 pub const DEFAULT_TIME_BUDGET_S: f64 = 30.0;
 /// Default most time spent lowering the makespan of a plan found, seconds.
-pub const DEFAULT_IMPROVE_S: f64 = 0.5;
+/// Over 21 fleets of 100 Ackermann robots on the fleet bench's block
+/// (`fleet_probe ack 100`, seeds 107 and 1-20), 0.3 s gave a median
+/// makespan of 1.154 times its bound in a median plan time of 1.23 s, 0.5 s
+/// 1.122 in 1.52 s (18 fleets within 25% of the bound either way); on the
+/// bench's fleets both budgets keep the same rounds.
+pub const DEFAULT_IMPROVE_S: f64 = 0.3;
 /// Most rounds of makespan improvement.
 const MAX_IMPROVE_ROUNDS: u32 = 64;
 /// Least fall in makespan an improvement round must bring, seconds.

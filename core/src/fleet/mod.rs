@@ -185,11 +185,13 @@ pub struct FleetParams {
     /// Latest time a plan may reach, seconds. Default: [`DEFAULT_HORIZON_S`].
     pub horizon_s: f64,
     /// Most wall-clock time planning may take, seconds; checked between
-    /// single-robot searches. Default: [`DEFAULT_TIME_BUDGET_S`].
+    /// single-robot searches and every 256 states within one. Default:
+    /// [`DEFAULT_TIME_BUDGET_S`].
     pub time_budget_s: f64,
     /// Most wall-clock time spent lowering the makespan once every robot
-    /// has a plan, seconds (checked between searches; a round it cuts
-    /// short is put back; see `FleetPlanner::improve`); 0 turns it off.
+    /// has a plan, seconds (checked between searches and within them; a
+    /// round it cuts short is put back; see `FleetPlanner::improve`); 0
+    /// turns it off.
     /// Default: [`DEFAULT_IMPROVE_S`].
     pub improve_s: f64,
 }
@@ -745,7 +747,8 @@ impl FleetPlanner {
             let until = self.vacated_by(router, &req.robots[i]);
             base.stand(cells, 0.0, until, me);
         }
-        let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells };
+        let stop = std::cell::Cell::new(began.checked_add(std::time::Duration::from_secs_f64(self.params.time_budget_s)));
+        let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells, stop };
         let mut table = self.scratch.take().unwrap_or_else(|| base.clone());
         let plan = self.orders(&inputs, &base, &mut table, &out_of_time);
         self.scratch.keep(table);
@@ -784,7 +787,7 @@ impl FleetPlanner {
                 let result = match kept.get_mut(i).and_then(Option::take).filter(|_| k < keep) {
                     Some(f) => Ok(f),
                     None if out_of_time() => Err(OUT_OF_TIME.to_owned()),
-                    None => Searcher::new(self, router, table, me, r).plan(&ctxs[i]),
+                    None => Searcher::new(self, router, table, me, r).until(inputs.stop.get()).plan(&ctxs[i]),
                 };
                 match result {
                     Ok(f) => self.put_in(start_cells, table, &mut found, i, f),
@@ -854,7 +857,7 @@ impl FleetPlanner {
 
     /// Robot `i` searched against `table`, arriving before `deadline`.
     fn search(&self, inputs: &Inputs<'_>, table: &Table, i: usize, deadline: f64) -> Result<Found, String> {
-        Searcher::new(self, inputs.router, table, robot_id(i), &inputs.req.robots[i]).before(deadline).plan(&inputs.ctxs[i])
+        Searcher::new(self, inputs.router, table, robot_id(i), &inputs.req.robots[i]).before(deadline).until(inputs.stop.get()).plan(&inputs.ctxs[i])
     }
 
     /// Repairs after a pass: each robot that found no plan is planned with
@@ -954,14 +957,30 @@ impl FleetPlanner {
     /// Every plan in the table stays clear of the others throughout.
     fn improve(&self, inputs: &Inputs<'_>, table: &mut Table, found: &mut Vec<Option<Found>>, planned: &mut Vec<usize>, out_of_time: &dyn Fn() -> bool) -> u32 {
         let alone = inputs.alone;
-        let n = found.len();
-        let arrival = |f: &Option<Found>| f.as_ref().map_or(0.0, Found::arrival);
         // No robot arrives before it would alone; the last of those is a
         // bound no round can pass.
         let bound = alone.iter().map(|a| a.found.arrival()).fold(0.0, f64::max);
         let began = std::time::Instant::now();
-        // Checked between searches: a round the budget cuts short is put back.
+        // Checked between searches, and by searches themselves: a round
+        // the budget cuts short is put back.
         let over = || out_of_time() || began.elapsed().as_secs_f64() >= self.params.improve_s;
+        let whole = inputs.stop.get();
+        let end = began.checked_add(std::time::Duration::from_secs_f64(self.params.improve_s));
+        inputs.stop.set(match (whole, end) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        });
+        let kept = self.improve_rounds(inputs, table, found, planned, bound, &over);
+        inputs.stop.set(whole);
+        kept
+    }
+
+    /// The rounds of [`FleetPlanner::improve`], until `over` or no round
+    /// is kept; returns the rounds kept.
+    fn improve_rounds(&self, inputs: &Inputs<'_>, table: &mut Table, found: &mut Vec<Option<Found>>, planned: &mut Vec<usize>, bound: f64, over: &dyn Fn() -> bool) -> u32 {
+        let alone = inputs.alone;
+        let n = found.len();
+        let arrival = |f: &Option<Found>| f.as_ref().map_or(0.0, Found::arrival);
         let mut kept = 0;
         for _ in 0..MAX_IMPROVE_ROUNDS {
             if over() {
@@ -1137,6 +1156,9 @@ struct Inputs<'a> {
     ctxs: &'a [Vec<Ctx>],
     alone: &'a [Alone],
     start_cells: &'a [Vec<u32>],
+    /// When searches give up (the time budget's end; the improvement's,
+    /// while it runs).
+    stop: std::cell::Cell<Option<std::time::Instant>>,
 }
 
 /// The latest arrival of the plans found (0 if none): their makespan.

@@ -16,6 +16,9 @@ use super::{FleetPlanner, RobotPlan, RobotSpec, TimedPose, Wait, TIME_MARGIN_S};
 /// Most edges in one macro step.
 const MAX_MACRO_EDGES: usize = 400;
 
+/// States between two looks at the clock in a search with a stop time.
+const STOP_CHECK_STATES: usize = 256;
+
 /// Where a leg starts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum LegStart {
@@ -190,13 +193,15 @@ pub(super) struct Searcher<'a> {
     /// Arrivals later than this are not wanted: states that cannot reach
     /// the goal before it are dropped.
     deadline: f64,
+    /// Wall-clock time at which the search gives up (none: never).
+    stop: Option<std::time::Instant>,
 }
 
 impl<'a> Searcher<'a> {
     pub(super) fn new(fp: &'a FleetPlanner, router: &'a Router, table: &'a Table, me: u32, spec: &'a RobotSpec) -> Self {
         #[expect(clippy::cast_possible_truncation, reason = "node counts fit u32")]
         let n = router.graph().nodes.len() as u32;
-        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new(), deadline: f64::INFINITY }
+        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new(), deadline: f64::INFINITY, stop: None }
     }
 
     /// The same searcher, wanting arrivals at the last goal before
@@ -204,6 +209,14 @@ impl<'a> Searcher<'a> {
     /// cannot make it then end early instead of exploring every state.
     pub(super) fn before(mut self, deadline: f64) -> Self {
         self.deadline = deadline;
+        self
+    }
+
+    /// The same searcher, giving up at wall-clock time `stop` (checked
+    /// every [`STOP_CHECK_STATES`] states): a search that cannot succeed
+    /// may otherwise explore every state it can reach, for seconds.
+    pub(super) fn until(mut self, stop: Option<std::time::Instant>) -> Self {
+        self.stop = stop;
         self
     }
 
@@ -647,6 +660,7 @@ impl<'a> Searcher<'a> {
         // A lower bound on the arrival at the leg's goal is one on the
         // last goal's too.
         let cutoff = if self.deadline.is_finite() { super::ordered(self.deadline) } else { i64::MAX };
+        let mut pops = 0usize;
         while let Some(Reverse((f, si))) = open.pop() {
             if f >= cutoff {
                 return Err(format!("no conflict-free way to the goal before {:.1} s", self.deadline));
@@ -661,6 +675,10 @@ impl<'a> Searcher<'a> {
             }
             if states.len() > self.fp.params.max_states {
                 return Err(format!("search gave up after {} states", self.fp.params.max_states));
+            }
+            pops += 1;
+            if pops.is_multiple_of(STOP_CHECK_STATES) && self.stop.is_some_and(|at| std::time::Instant::now() >= at) {
+                return Err(super::OUT_OF_TIME.to_owned());
             }
             let ivs = self.intervals(ctx, s.place, &mut cache);
             let hi = ivs.get(s.iv as usize).map_or(s.g, |iv| iv.1);

@@ -212,8 +212,9 @@ impl<'a> Searcher<'a> {
         self
     }
 
-    /// The same searcher, giving up at wall-clock time `stop` (checked
-    /// every [`STOP_CHECK_STATES`] states): a search that cannot succeed
+    /// The same searcher, giving up at wall-clock time `stop` (checked at
+    /// the first state and every [`STOP_CHECK_STATES`] states after it):
+    /// a search that cannot succeed
     /// may otherwise explore every state it can reach, for seconds.
     pub(super) fn until(mut self, stop: Option<std::time::Instant>) -> Self {
         self.stop = stop;
@@ -676,10 +677,11 @@ impl<'a> Searcher<'a> {
             if states.len() > self.fp.params.max_states {
                 return Err(format!("search gave up after {} states", self.fp.params.max_states));
             }
-            pops += 1;
+            // At the first state and every STOP_CHECK_STATES after it.
             if pops.is_multiple_of(STOP_CHECK_STATES) && self.stop.is_some_and(|at| std::time::Instant::now() >= at) {
                 return Err(super::OUT_OF_TIME.to_owned());
             }
+            pops += 1;
             let ivs = self.intervals(ctx, s.place, &mut cache);
             let hi = ivs.get(s.iv as usize).map_or(s.g, |iv| iv.1);
             let latest = if self.wait_ok(ctx, s.place) { hi.min(horizon) } else { s.g };

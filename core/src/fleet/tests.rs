@@ -442,3 +442,19 @@ fn a_robot_ahead_in_the_start_aisle_parking_on_the_way_of_the_one_behind_lets_it
     let ahead_plan = &plan.plans[0];
     assert!(ahead_plan.length_m > alone[0].plan.length_m + 20.0, "ahead drove {:.0} m, {:.0} m alone", ahead_plan.length_m, alone[0].plan.length_m);
 }
+
+#[test]
+fn a_search_past_its_stop_time_gives_up_and_one_without_finds_the_way() {
+    // A search looks at the clock at its first state and every 256 after
+    // it: with its stop time already past, it gives up at once instead of
+    // running to its end past the budget.
+    let router = block(4, 10, VehicleProfile::ackermann());
+    let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
+    let r = robot("far", behind(&router, 1, Side::Left), vec![Goal::Tree { tree_id: 37, side: Side::Right }]);
+    let table = Table::new(&planner.grid, &planner.edge_sweeps);
+    let ctxs = Searcher::new(&planner, &router, &table, 0, &r).contexts(&planner.legs_of(&router, &r).expect("legs").0).expect("contexts");
+    let found = Searcher::new(&planner, &router, &table, 0, &r).until(None).plan(&ctxs);
+    assert!(found.is_ok(), "{found:?}");
+    let stopped = Searcher::new(&planner, &router, &table, 0, &r).until(Some(std::time::Instant::now())).plan(&ctxs);
+    assert!(stopped.as_ref().is_err_and(|e| e.contains("time budget")), "{:?}", stopped.map(|f| f.arrival()));
+}

@@ -747,7 +747,7 @@ impl FleetPlanner {
             let until = self.vacated_by(router, &req.robots[i]);
             base.stand(cells, 0.0, until, me);
         }
-        let stop = std::cell::Cell::new(began.checked_add(std::time::Duration::from_secs_f64(self.params.time_budget_s)));
+        let stop = std::cell::Cell::new(std::time::Duration::try_from_secs_f64(self.params.time_budget_s).ok().and_then(|d| began.checked_add(d)));
         let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells, stop };
         let mut table = self.scratch.take().unwrap_or_else(|| base.clone());
         let plan = self.orders(&inputs, &base, &mut table, &out_of_time);
@@ -965,7 +965,7 @@ impl FleetPlanner {
         // the budget cuts short is put back.
         let over = || out_of_time() || began.elapsed().as_secs_f64() >= self.params.improve_s;
         let whole = inputs.stop.get();
-        let end = began.checked_add(std::time::Duration::from_secs_f64(self.params.improve_s));
+        let end = std::time::Duration::try_from_secs_f64(self.params.improve_s).ok().and_then(|d| began.checked_add(d));
         inputs.stop.set(match (whole, end) {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),

@@ -211,6 +211,9 @@ fn bad_fleets_name_the_robots() {
     let e = hasty.plan(&router, &two).expect_err("no time");
     assert!(matches!(e, FleetError::OutOfTime { .. }) && e.robots() == ["f", "g"], "{e}");
     assert!(e.to_string().contains("time budget"), "{e}");
+    // Budgets past what a clock can hold are no budget at all, not a panic.
+    let patient = FleetPlanner::new(&router, FleetParams { time_budget_s: 1e300, improve_s: 1e300, ..FleetParams::default() }).expect("planner");
+    assert_eq!(patient.plan(&router, &two).expect("plan").plans.len(), 2);
     assert!(FleetPlanner::new(&router, FleetParams { time_budget_s: f64::NAN, ..FleetParams::default() }).is_err());
 }
 

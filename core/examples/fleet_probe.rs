@@ -23,7 +23,7 @@
 //! 120 s.
 
 use std::time::Instant;
-use orchard_core::fleet::{check, CheckParams, FleetParams, FleetPlanner};
+use orchard_core::fleet::{check, CheckParams, FleetParams, FleetPlanner, TimedPose};
 use orchard_core::graph::{GraphParams, VehicleProfile};
 use orchard_core::route::Router;
 use orchard_core::rows::RowParams;
@@ -41,8 +41,9 @@ fn main() {
     let defaults = FleetParams::default();
     let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 120.0, max_attempts: attempts, cell_m: env_or("CELL", defaults.cell_m), improve_s: env_or("IMPROVE", defaults.improve_s), ..defaults }).expect("planner");
     let reps: usize = env_or("REPS", 1);
+    let spacing = env_or("SPACING", planner.min_spacing_m() + 0.1);
     if let Ok(ids) = std::env::var("ALONE") {
-        let req = random_fleet(&router, planner.min_spacing_m() + 0.1, n, seeds[0]);
+        let req = random_fleet(&router, spacing, n, seeds[0]);
         let ind = planner.independent(&router, &req).expect("independent");
         for p in ind.iter().filter(|p| ids.split(',').any(|s| s == p.robot)) {
             let pts: Vec<String> = p.path.iter().step_by(40).map(|s| format!("({:.0},{:.0} {:.0}s)", s.x, s.y, s.t)).collect();
@@ -51,7 +52,6 @@ fn main() {
         return;
     }
     for seed in seeds {
-        let spacing = env_or("SPACING", planner.min_spacing_m() + 0.1);
         let mut req = random_fleet(&router, spacing, n, seed);
         if let Ok(sub) = std::env::var("SUBSET") {
             let keep: Vec<String> = sub.split(',').map(|s| format!("robot-{s}")).collect();
@@ -82,24 +82,25 @@ fn main() {
                                 for w in p.waits.iter().filter(|w| w.until_s - w.from_s > 20.0) {
                                     println!("    wait at ({:.1}, {:.1}) {:.0}-{:.0} s", w.pose.x, w.pose.y, w.from_s, w.until_s);
                                 }
-                                // Who is on its way after its longest wait, while it waits.
-                                if let Some(w) = p.waits.iter().max_by(|a, b| (a.until_s - a.from_s).total_cmp(&(b.until_s - b.from_s))) {
-                                    let after: Vec<_> = p.path.iter().filter(|s| s.t >= w.until_s).collect();
+                                // The other robots with poses `near`, from their first to their last.
+                                let others_near = |what: &str, near: &dyn Fn(&TimedPose) -> bool| {
                                     for q in plan.plans.iter().filter(|q| q.robot != p.robot) {
-                                        let near: Vec<f64> = q.path.iter().filter(|s| s.t >= w.from_s && s.t <= p.arrival_s && after.iter().any(|a| (s.x - a.x).hypot(s.y - a.y) < planner.separation_m() + 0.5)).map(|s| s.t).collect();
-                                        if let (Some(a), Some(b)) = (near.first(), near.last()) {
-                                            println!("    {} on its way after its longest wait {a:.0}-{b:.0} s", q.robot);
+                                        let times: Vec<f64> = q.path.iter().filter(|s| near(s)).map(|s| s.t).collect();
+                                        if let (Some(a), Some(b)) = (times.first(), times.last()) {
+                                            println!("    {} {what} {a:.0}-{b:.0} s", q.robot);
                                         }
                                     }
+                                };
+                                let close = |a: &TimedPose, b: &TimedPose, d: f32| (a.x - b.x).hypot(a.y - b.y) < d;
+                                // Who is on its way after its longest wait, while it waits or drives there.
+                                if let Some(w) = p.waits.iter().max_by(|a, b| (a.until_s - a.from_s).total_cmp(&(b.until_s - b.from_s))) {
+                                    let after: Vec<_> = p.path.iter().filter(|s| s.t >= w.until_s).collect();
+                                    let d = planner.separation_m() + 0.5;
+                                    others_near("on its way after its longest wait", &|s| s.t >= w.from_s && s.t <= p.arrival_s && after.iter().any(|a| close(s, a, d)));
                                 }
-                                // Who passes near its goal, and when last.
+                                // Who passes near its goal.
                                 let goal = p.path.last().expect("a path");
-                                for q in plan.plans.iter().filter(|q| q.robot != p.robot) {
-                                    let near: Vec<f64> = q.path.iter().filter(|s| (s.x - goal.x).hypot(s.y - goal.y) < planner.separation_m()).map(|s| s.t).collect();
-                                    if let (Some(a), Some(b)) = (near.first(), near.last()) {
-                                        println!("    {} near its goal {a:.0}-{b:.0} s", q.robot);
-                                    }
-                                }
+                                others_near("near its goal", &|s| close(s, goal, planner.separation_m()));
                             }
                         }
                         println!("  bound {:.0}", plan.lower_bound_makespan_s);

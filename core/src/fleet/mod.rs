@@ -798,7 +798,7 @@ impl FleetPlanner {
             failed = self.repair(inputs, table, &mut found, &mut planned, failed, f64::INFINITY, out_of_time);
             if failed.is_empty() {
                 let first_makespan_s = latest_arrival(&found);
-                let rounds = self.improve(inputs, table, &mut found, &mut planned, out_of_time);
+                let rounds = self.improve(inputs, table, &mut found, &mut planned);
                 let plans: Vec<RobotPlan> = found.into_iter().zip(&req.robots).zip(alone).filter_map(|((f, r), a)| Some(f?.into_plan(r, a.plan.total_time_s))).collect();
                 let mut plan = summarise(plans, req, attempts, planned.iter().map(|&i| req.robots[i].id.clone()).collect());
                 (plan.first_makespan_s, plan.improve_rounds) = (first_makespan_s, rounds);
@@ -955,21 +955,21 @@ impl FleetPlanner {
     /// well and planned right after the last robot. If that fails too,
     /// improvement stops (only the last robot can lower the makespan).
     /// Every plan in the table stays clear of the others throughout.
-    fn improve(&self, inputs: &Inputs<'_>, table: &mut Table, found: &mut Vec<Option<Found>>, planned: &mut Vec<usize>, out_of_time: &dyn Fn() -> bool) -> u32 {
+    fn improve(&self, inputs: &Inputs<'_>, table: &mut Table, found: &mut Vec<Option<Found>>, planned: &mut Vec<usize>) -> u32 {
         let alone = inputs.alone;
         // No robot arrives before it would alone; the last of those is a
         // bound no round can pass.
         let bound = alone.iter().map(|a| a.found.arrival()).fold(0.0, f64::max);
-        let began = std::time::Instant::now();
-        // Checked between searches, and by searches themselves: a round
-        // the budget cuts short is put back.
-        let over = || out_of_time() || began.elapsed().as_secs_f64() >= self.params.improve_s;
+        // The earlier of the time budget's end and the improvement's:
+        // checked between searches, and by searches themselves; a round
+        // it cuts short is put back.
         let whole = inputs.stop.get();
-        let end = std::time::Duration::try_from_secs_f64(self.params.improve_s).ok().and_then(|d| began.checked_add(d));
+        let end = std::time::Duration::try_from_secs_f64(self.params.improve_s).ok().and_then(|d| std::time::Instant::now().checked_add(d));
         inputs.stop.set(match (whole, end) {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),
         });
+        let over = || inputs.stop.get().is_some_and(|at| std::time::Instant::now() >= at);
         let kept = self.improve_rounds(inputs, table, found, planned, bound, &over);
         inputs.stop.set(whole);
         kept

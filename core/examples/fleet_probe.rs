@@ -9,7 +9,8 @@
 //!
 //! Arguments: `diff` or `ack` (the vehicle), the number of robots, the
 //! seeds (comma-separated; default 7 + the number of robots, the bench's).
-//! Environment: `IMPROVE` (`improve_s`, default the planner's), `ATTEMPTS` (most
+//! Environment: `IMPROVE` (`improve_s`, default the planner's), `STATES`
+//! (`improve_states`, default the planner's), `ATTEMPTS` (most
 //! priority orders, default 8), `REPS` (plans per fleet), `NOCHECK` (skip
 //! the checker), `TOP` (print the six robots arriving last; with `WAITS`,
 //! also their starts, goals and waits over 20 s), `SHOW` (robot ids,
@@ -39,7 +40,7 @@ fn main() {
     let nav = scene.truth_nav(0.1, &RowParams::default(), &GraphParams { vehicle, ..GraphParams::default() }).expect("graph");
     let router = Router::new(nav.graph);
     let defaults = FleetParams::default();
-    let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 120.0, max_attempts: attempts, cell_m: env_or("CELL", defaults.cell_m), improve_s: env_or("IMPROVE", defaults.improve_s), ..defaults }).expect("planner");
+    let planner = FleetPlanner::new(&router, FleetParams { time_budget_s: 120.0, max_attempts: attempts, cell_m: env_or("CELL", defaults.cell_m), improve_s: env_or("IMPROVE", defaults.improve_s), improve_states: env_or("STATES", defaults.improve_states), ..defaults }).expect("planner");
     let reps: usize = env_or("REPS", 1);
     let spacing = env_or("SPACING", planner.min_spacing_m() + 0.1);
     if let Ok(ids) = std::env::var("ALONE") {

@@ -141,6 +141,15 @@ pub const DEFAULT_TIME_BUDGET_S: f64 = 30.0;
 /// 1.122 in 1.52 s (18 fleets within 25% of the bound either way); on the
 /// bench's fleets both budgets keep the same rounds.
 pub const DEFAULT_IMPROVE_S: f64 = 0.3;
+/// Default most search states expanded lowering the makespan: no limit,
+/// improvement ends on [`DEFAULT_IMPROVE_S`]. No budget of states matched
+/// the clock for both vehicles: over 21 fleets of 100 Ackermann robots on
+/// the fleet bench's block (`fleet_probe ack 100`, seeds 107 and 1-20),
+/// 4000 states gave the median makespan 0.3 s gives (1.122 times its
+/// bound, 18 fleets within 25%), but a differential-drive round expands
+/// more states in the same time: seed 113's first kept round needs over
+/// 8000, so 4000 kept none (where unlimited rounds keep five, to 1.078).
+pub const DEFAULT_IMPROVE_STATES: usize = usize::MAX;
 /// Most rounds of makespan improvement.
 const MAX_IMPROVE_ROUNDS: u32 = 64;
 /// Least fall in makespan an improvement round must bring, seconds.
@@ -166,6 +175,8 @@ const CRITICAL_SHARE: f64 = 0.8;
 const MAX_REPAIRS: u32 = 3;
 /// Why a robot has no plan when the time budget ran out before its search.
 const OUT_OF_TIME: &str = "not searched: the time budget ran out";
+/// Why a search during improvement did not run, or stopped.
+const WORK_SPENT: &str = "not searched: the improvement's work budget ran out";
 /// Time margin kept on both sides of every reservation, seconds.
 const TIME_MARGIN_S: f64 = 0.1;
 
@@ -194,6 +205,13 @@ pub struct FleetParams {
     /// turns it off.
     /// Default: [`DEFAULT_IMPROVE_S`].
     pub improve_s: f64,
+    /// Most search states expanded lowering the makespan, over all its
+    /// searches (each state counted as it is expanded; a round it cuts
+    /// short is put back); 0 turns improvement off. Unlike `improve_s`, a
+    /// budget of work gives the same plan for the same request however
+    /// busy the machine is (as long as `improve_s` does not end it first).
+    /// Default: [`DEFAULT_IMPROVE_STATES`], no limit.
+    pub improve_states: usize,
 }
 
 impl Default for FleetParams {
@@ -206,6 +224,7 @@ impl Default for FleetParams {
             horizon_s: DEFAULT_HORIZON_S,
             time_budget_s: DEFAULT_TIME_BUDGET_S,
             improve_s: DEFAULT_IMPROVE_S,
+            improve_states: DEFAULT_IMPROVE_STATES,
         }
     }
 }
@@ -748,7 +767,7 @@ impl FleetPlanner {
             base.stand(cells, 0.0, until, me);
         }
         let stop = std::cell::Cell::new(std::time::Duration::try_from_secs_f64(self.params.time_budget_s).ok().and_then(|d| began.checked_add(d)));
-        let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells, stop };
+        let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells, stop, work: std::cell::Cell::new(usize::MAX) };
         let mut table = self.scratch.take().unwrap_or_else(|| base.clone());
         let plan = self.orders(&inputs, &base, &mut table, &out_of_time);
         self.scratch.keep(table);
@@ -787,7 +806,7 @@ impl FleetPlanner {
                 let result = match kept.get_mut(i).and_then(Option::take).filter(|_| k < keep) {
                     Some(f) => Ok(f),
                     None if out_of_time() => Err(OUT_OF_TIME.to_owned()),
-                    None => Searcher::new(self, router, table, me, r).until(inputs.stop.get()).plan(&ctxs[i]),
+                    None => Searcher::new(self, router, table, me, r).until(inputs.stop.get()).spending(Some(&inputs.work)).plan(&ctxs[i]),
                 };
                 match result {
                     Ok(f) => self.put_in(start_cells, table, &mut found, i, f),
@@ -857,7 +876,7 @@ impl FleetPlanner {
 
     /// Robot `i` searched against `table`, arriving before `deadline`.
     fn search(&self, inputs: &Inputs<'_>, table: &Table, i: usize, deadline: f64) -> Result<Found, String> {
-        Searcher::new(self, inputs.router, table, robot_id(i), &inputs.req.robots[i]).before(deadline).until(inputs.stop.get()).plan(&inputs.ctxs[i])
+        Searcher::new(self, inputs.router, table, robot_id(i), &inputs.req.robots[i]).before(deadline).until(inputs.stop.get()).spending(Some(&inputs.work)).plan(&inputs.ctxs[i])
     }
 
     /// Repairs after a pass: each robot that found no plan is planned with
@@ -969,9 +988,11 @@ impl FleetPlanner {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),
         });
-        let over = || inputs.stop.get().is_some_and(|at| std::time::Instant::now() >= at);
+        inputs.work.set(self.params.improve_states);
+        let over = || inputs.work.get() == 0 || inputs.stop.get().is_some_and(|at| std::time::Instant::now() >= at);
         let kept = self.improve_rounds(inputs, table, found, planned, bound, &over);
         inputs.stop.set(whole);
+        inputs.work.set(usize::MAX);
         kept
     }
 
@@ -1159,6 +1180,9 @@ struct Inputs<'a> {
     /// When searches give up (the time budget's end; the improvement's,
     /// while it runs).
     stop: std::cell::Cell<Option<std::time::Instant>>,
+    /// Search states left to expand: the improvement's budget while it
+    /// runs, `usize::MAX` (no limit) before.
+    work: std::cell::Cell<usize>,
 }
 
 /// The latest arrival of the plans found (0 if none): their makespan.

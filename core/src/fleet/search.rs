@@ -195,13 +195,17 @@ pub(super) struct Searcher<'a> {
     deadline: f64,
     /// Wall-clock time at which the search gives up (none: never).
     stop: Option<std::time::Instant>,
+    /// States the search may still expand, shared with the searches
+    /// before and after it (none: no limit); the search gives up when
+    /// none are left.
+    work: Option<&'a std::cell::Cell<usize>>,
 }
 
 impl<'a> Searcher<'a> {
     pub(super) fn new(fp: &'a FleetPlanner, router: &'a Router, table: &'a Table, me: u32, spec: &'a RobotSpec) -> Self {
         #[expect(clippy::cast_possible_truncation, reason = "node counts fit u32")]
         let n = router.graph().nodes.len() as u32;
-        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new(), deadline: f64::INFINITY, stop: None }
+        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new(), deadline: f64::INFINITY, stop: None, work: None }
     }
 
     /// The same searcher, wanting arrivals at the last goal before
@@ -218,6 +222,15 @@ impl<'a> Searcher<'a> {
     /// may otherwise explore every state it can reach, for seconds.
     pub(super) fn until(mut self, stop: Option<std::time::Instant>) -> Self {
         self.stop = stop;
+        self
+    }
+
+    /// The same searcher, expanding at most as many states as `work`
+    /// holds, and taking the ones it expands from it: a budget of work
+    /// several searches share, which unlike a clock gives the same plans
+    /// however busy the machine is.
+    pub(super) fn spending(mut self, work: Option<&'a std::cell::Cell<usize>>) -> Self {
+        self.work = work;
         self
     }
 
@@ -680,6 +693,12 @@ impl<'a> Searcher<'a> {
             // At the first state and every STOP_CHECK_STATES after it.
             if pops.is_multiple_of(STOP_CHECK_STATES) && self.stop.is_some_and(|at| std::time::Instant::now() >= at) {
                 return Err(super::OUT_OF_TIME.to_owned());
+            }
+            if let Some(work) = self.work {
+                let Some(left) = work.get().checked_sub(1) else {
+                    return Err(super::WORK_SPENT.to_owned());
+                };
+                work.set(left);
             }
             pops += 1;
             let ivs = self.intervals(ctx, s.place, &mut cache);

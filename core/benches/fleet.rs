@@ -82,7 +82,7 @@ fn bench(c: &mut Criterion) {
             group.bench_function(format!("{n}_robots"), |b| b.iter(|| black_box(planner.plan(&router, &req).expect("plan"))));
             if plan.improve_rounds > 0 {
                 // The same request without improvement rounds: the time to the first plan.
-                let first = FleetPlanner::new(&router, FleetParams { improve_s: 0.0, ..FleetParams::default() }).expect("planner");
+                let first = FleetPlanner::new(&router, FleetParams { improve_s: 0.0, improve_states: 0, ..FleetParams::default() }).expect("planner");
                 group.bench_function(format!("{n}_robots_first_plan"), |b| b.iter(|| black_box(first.plan(&router, &req).expect("plan"))));
             }
         }

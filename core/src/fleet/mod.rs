@@ -86,8 +86,9 @@
 //!    makespan fell; a round that fails is tried once more with the robots
 //!    that then arrived too late or found no plan taken out too, planned
 //!    right after the last robot; the first round that fails twice ends
-//!    it, and so does
-//!    [`FleetParams::improve_s`]. Robots planned late in a crowded table
+//!    it, and so does [`FleetParams::improve_s`] once
+//!    [`FleetParams::improve_states`] search states are spent (a floor of
+//!    work, so the first rounds do not depend on the machine's speed). Robots planned late in a crowded table
 //!    wait longest, and the last to arrive is often one a repair planned
 //!    again late; planned first, it mostly drives as if alone.
 //!
@@ -134,22 +135,29 @@ pub const DEFAULT_MAX_ATTEMPTS: u32 = 8;
 pub const DEFAULT_MAX_STATES: usize = 200_000;
 /// Default most wall-clock time one plan may take, seconds.
 pub const DEFAULT_TIME_BUDGET_S: f64 = 30.0;
-/// Default most time spent lowering the makespan of a plan found, seconds.
+/// Default time spent lowering the makespan of a plan found once
+/// [`DEFAULT_IMPROVE_STATES`] are spent, seconds.
 /// Over 21 fleets of 100 Ackermann robots on the fleet bench's block
 /// (`fleet_probe ack 100`, seeds 107 and 1-20), 0.3 s gave a median
 /// makespan of 1.154 times its bound in a median plan time of 1.23 s, 0.5 s
 /// 1.122 in 1.52 s (18 fleets within 25% of the bound either way); on the
-/// bench's fleets both budgets keep the same rounds.
+/// bench's fleets both budgets kept the same rounds (before the floor of
+/// states below).
 pub const DEFAULT_IMPROVE_S: f64 = 0.3;
-/// Default most search states expanded lowering the makespan: no limit,
-/// improvement ends on [`DEFAULT_IMPROVE_S`]. No budget of states matched
-/// the clock for both vehicles: over 21 fleets of 100 Ackermann robots on
-/// the fleet bench's block (`fleet_probe ack 100`, seeds 107 and 1-20),
-/// 4000 states gave the median makespan 0.3 s gives (1.122 times its
-/// bound, 18 fleets within 25%), but a differential-drive round expands
-/// more states in the same time: seed 113's first kept round needs over
-/// 8000, so 4000 kept none (where unlimited rounds keep five, to 1.078).
-pub const DEFAULT_IMPROVE_STATES: usize = usize::MAX;
+/// Default search states improvement always expands, however long they
+/// take. On the fleet bench's fleet of 100 Ackermann robots the makespan
+/// needs two rounds to come within 25% of its bound (1.455, then 1.251,
+/// then 1.209): on a fast hour four rounds fit 0.3 s, on a slow one, or
+/// in a process's first plan, one did. 2000 states keep three (1.201)
+/// on any machine, in about 0.3 s on this one. Over 21 fleets of 100
+/// robots (`fleet_probe ack 100` and `diff 100`, seeds 107 and 1-20) the
+/// median makespans with 0.3 s and this floor were those of 0.3 s alone
+/// (Ackermann 1.122, 18 fleets within 25% of the bound, both; differential
+/// drive 1.298 and 1.287, 9 and 10 fleets within 25%, rounds after the
+/// floor following the clock). A floor alone, without the clock after it,
+/// suits neither vehicle: a differential-drive state costs less, and
+/// seed 113's first kept round needs over 8000.
+pub const DEFAULT_IMPROVE_STATES: usize = 2000;
 /// Most rounds of makespan improvement.
 const MAX_IMPROVE_ROUNDS: u32 = 64;
 /// Least fall in makespan an improvement round must bring, seconds.
@@ -175,8 +183,6 @@ const CRITICAL_SHARE: f64 = 0.8;
 const MAX_REPAIRS: u32 = 3;
 /// Why a robot has no plan when the time budget ran out before its search.
 const OUT_OF_TIME: &str = "not searched: the time budget ran out";
-/// Why a search during improvement did not run, or stopped.
-const WORK_SPENT: &str = "not searched: the improvement's work budget ran out";
 /// Time margin kept on both sides of every reservation, seconds.
 const TIME_MARGIN_S: f64 = 0.1;
 
@@ -199,18 +205,17 @@ pub struct FleetParams {
     /// single-robot searches and every 256 states within one. Default:
     /// [`DEFAULT_TIME_BUDGET_S`].
     pub time_budget_s: f64,
-    /// Most wall-clock time spent lowering the makespan once every robot
-    /// has a plan, seconds (checked between searches and within them; a
-    /// round it cuts short is put back; see `FleetPlanner::improve`); 0
-    /// turns it off.
-    /// Default: [`DEFAULT_IMPROVE_S`].
+    /// Wall-clock time spent lowering the makespan once every robot has
+    /// a plan, seconds, once `improve_states` are spent (checked between
+    /// searches and every 256 states within one; a round it cuts short is
+    /// put back; see `FleetPlanner::improve`). Default:
+    /// [`DEFAULT_IMPROVE_S`].
     pub improve_s: f64,
-    /// Most search states expanded lowering the makespan, over all its
-    /// searches (each state counted as it is expanded; a round it cuts
-    /// short is put back); 0 turns improvement off. Unlike `improve_s`, a
-    /// budget of work gives the same plan for the same request however
-    /// busy the machine is (as long as `improve_s` does not end it first).
-    /// Default: [`DEFAULT_IMPROVE_STATES`], no limit.
+    /// Search states lowering the makespan always expands, whatever the
+    /// clock says (within `time_budget_s`): the first rounds are then the
+    /// same on a busy machine as on an idle one, and `improve_s` only adds
+    /// rounds. Both 0 turn improvement off. Default:
+    /// [`DEFAULT_IMPROVE_STATES`].
     pub improve_states: usize,
 }
 
@@ -767,7 +772,7 @@ impl FleetPlanner {
             base.stand(cells, 0.0, until, me);
         }
         let stop = std::cell::Cell::new(std::time::Duration::try_from_secs_f64(self.params.time_budget_s).ok().and_then(|d| began.checked_add(d)));
-        let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells, stop, work: std::cell::Cell::new(usize::MAX) };
+        let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells, stop, work: std::cell::Cell::new(0), soft: std::cell::Cell::new(None) };
         let mut table = self.scratch.take().unwrap_or_else(|| base.clone());
         let plan = self.orders(&inputs, &base, &mut table, &out_of_time);
         self.scratch.keep(table);
@@ -806,7 +811,7 @@ impl FleetPlanner {
                 let result = match kept.get_mut(i).and_then(Option::take).filter(|_| k < keep) {
                     Some(f) => Ok(f),
                     None if out_of_time() => Err(OUT_OF_TIME.to_owned()),
-                    None => Searcher::new(self, router, table, me, r).until(inputs.stop.get()).spending(Some(&inputs.work)).plan(&ctxs[i]),
+                    None => Searcher::new(self, router, table, me, r).until(inputs.stop.get()).plan(&ctxs[i]),
                 };
                 match result {
                     Ok(f) => self.put_in(start_cells, table, &mut found, i, f),
@@ -876,7 +881,11 @@ impl FleetPlanner {
 
     /// Robot `i` searched against `table`, arriving before `deadline`.
     fn search(&self, inputs: &Inputs<'_>, table: &Table, i: usize, deadline: f64) -> Result<Found, String> {
-        Searcher::new(self, inputs.router, table, robot_id(i), &inputs.req.robots[i]).before(deadline).until(inputs.stop.get()).spending(Some(&inputs.work)).plan(&inputs.ctxs[i])
+        Searcher::new(self, inputs.router, table, robot_id(i), &inputs.req.robots[i])
+            .before(deadline)
+            .until(inputs.stop.get())
+            .working(&inputs.work, inputs.soft.get())
+            .plan(&inputs.ctxs[i])
     }
 
     /// Repairs after a pass: each robot that found no plan is planned with
@@ -979,20 +988,20 @@ impl FleetPlanner {
         // No robot arrives before it would alone; the last of those is a
         // bound no round can pass.
         let bound = alone.iter().map(|a| a.found.arrival()).fold(0.0, f64::max);
-        // The earlier of the time budget's end and the improvement's:
-        // checked between searches, and by searches themselves; a round
-        // it cuts short is put back.
-        let whole = inputs.stop.get();
+        // The time budget's end, and once the improvement's states are
+        // spent, its own: checked between searches, and by searches
+        // themselves; a round either cuts short is put back.
         let end = std::time::Duration::try_from_secs_f64(self.params.improve_s).ok().and_then(|d| std::time::Instant::now().checked_add(d));
-        inputs.stop.set(match (whole, end) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
-        });
+        inputs.soft.set(end);
         inputs.work.set(self.params.improve_states);
-        let over = || inputs.work.get() == 0 || inputs.stop.get().is_some_and(|at| std::time::Instant::now() >= at);
+        let over = || {
+            let now = std::time::Instant::now();
+            let soft = inputs.soft.get().filter(|_| inputs.work.get() == 0);
+            inputs.stop.get().into_iter().chain(soft).any(|at| now >= at)
+        };
         let kept = self.improve_rounds(inputs, table, found, planned, bound, &over);
-        inputs.stop.set(whole);
-        inputs.work.set(usize::MAX);
+        inputs.soft.set(None);
+        inputs.work.set(0);
         kept
     }
 
@@ -1180,9 +1189,11 @@ struct Inputs<'a> {
     /// When searches give up (the time budget's end; the improvement's,
     /// while it runs).
     stop: std::cell::Cell<Option<std::time::Instant>>,
-    /// Search states left to expand: the improvement's budget while it
-    /// runs, `usize::MAX` (no limit) before.
+    /// Search states improvement must still expand before `soft` may
+    /// stop it.
     work: std::cell::Cell<usize>,
+    /// The improvement's end, once its states are spent (none outside it).
+    soft: std::cell::Cell<Option<std::time::Instant>>,
 }
 
 /// The latest arrival of the plans found (0 if none): their makespan.

@@ -195,17 +195,17 @@ pub(super) struct Searcher<'a> {
     deadline: f64,
     /// Wall-clock time at which the search gives up (none: never).
     stop: Option<std::time::Instant>,
-    /// States the search may still expand, shared with the searches
-    /// before and after it (none: no limit); the search gives up when
-    /// none are left.
-    work: Option<&'a std::cell::Cell<usize>>,
+    /// States searches must expand before `then` may stop them (shared
+    /// with the searches before and after this one), and the later stop
+    /// time: see [`Searcher::working`].
+    floor: Option<(&'a std::cell::Cell<usize>, Option<std::time::Instant>)>,
 }
 
 impl<'a> Searcher<'a> {
     pub(super) fn new(fp: &'a FleetPlanner, router: &'a Router, table: &'a Table, me: u32, spec: &'a RobotSpec) -> Self {
         #[expect(clippy::cast_possible_truncation, reason = "node counts fit u32")]
         let n = router.graph().nodes.len() as u32;
-        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new(), deadline: f64::INFINITY, stop: None, work: None }
+        Self { fp, router, table, me, spec, speed: spec.speed_mps.unwrap_or(f32::INFINITY), n, busy: Vec::new(), deadline: f64::INFINITY, stop: None, floor: None }
     }
 
     /// The same searcher, wanting arrivals at the last goal before
@@ -225,12 +225,12 @@ impl<'a> Searcher<'a> {
         self
     }
 
-    /// The same searcher, expanding at most as many states as `work`
-    /// holds, and taking the ones it expands from it: a budget of work
-    /// several searches share, which unlike a clock gives the same plans
-    /// however busy the machine is.
-    pub(super) fn spending(mut self, work: Option<&'a std::cell::Cell<usize>>) -> Self {
-        self.work = work;
+    /// The same searcher, also giving up at wall-clock time `then`, but
+    /// only once the states in `work` are spent: each state it expands
+    /// takes one, and searches before and after it share them. A floor of
+    /// work, unlike a clock, is the same however busy the machine is.
+    pub(super) fn working(mut self, work: &'a std::cell::Cell<usize>, then: Option<std::time::Instant>) -> Self {
+        self.floor = Some((work, then));
         self
     }
 
@@ -691,14 +691,15 @@ impl<'a> Searcher<'a> {
                 return Err(format!("search gave up after {} states", self.fp.params.max_states));
             }
             // At the first state and every STOP_CHECK_STATES after it.
-            if pops.is_multiple_of(STOP_CHECK_STATES) && self.stop.is_some_and(|at| std::time::Instant::now() >= at) {
-                return Err(super::OUT_OF_TIME.to_owned());
+            if pops.is_multiple_of(STOP_CHECK_STATES) {
+                let now = std::time::Instant::now();
+                let soft = self.floor.and_then(|(work, then)| then.filter(|_| work.get() == 0));
+                if self.stop.into_iter().chain(soft).any(|at| now >= at) {
+                    return Err(super::OUT_OF_TIME.to_owned());
+                }
             }
-            if let Some(work) = self.work {
-                let Some(left) = work.get().checked_sub(1) else {
-                    return Err(super::WORK_SPENT.to_owned());
-                };
-                work.set(left);
+            if let Some((work, _)) = self.floor {
+                work.set(work.get().saturating_sub(1));
             }
             pops += 1;
             let ivs = self.intervals(ctx, s.place, &mut cache);

@@ -327,17 +327,18 @@ fn a_hundred_ackermann_robots_get_a_conflict_free_plan_along_the_headland_lanes(
     assert!(plan.first_makespan_s < 1.5 * bound, "seed {seed}: first makespan {:.0} s, bound {bound:.0} s", plan.first_makespan_s);
     assert!(makespan <= 1.25 * bound, "seed {seed}: makespan {makespan:.0} s, bound {bound:.0} s");
     assert_eq!(plan.attempts, 1, "seed {seed}: the first order's repairs should find the plan");
-    // A budget of states instead of time ends improvement at the same
-    // round on any machine: none keeps the first plan, 2000 states keep
-    // the first rounds (three, to 1.201 times the bound) and no more.
-    let budget = |states| FleetPlanner::new(&router, FleetParams { time_budget_s: 600.0, improve_s: 600.0, improve_states: states, ..FleetParams::default() }).expect("planner");
+    // Improvement spends its states whatever the clock says: with no
+    // time for it at all, the default states keep the first rounds
+    // (three, to 1.201 times the bound) on any machine; with no states
+    // either, it keeps none.
+    let budget = |states| FleetPlanner::new(&router, FleetParams { time_budget_s: 600.0, improve_s: 0.0, improve_states: states, ..FleetParams::default() }).expect("planner");
     let none = budget(0).plan(&router, &req).expect("plan");
     assert_eq!((none.improve_rounds, none.makespan_s), (0, plan.first_makespan_s));
-    let some = budget(2000).plan(&router, &req).expect("plan");
-    let rounds = (some.improve_rounds, plan.improve_rounds);
-    assert!(rounds.0 >= 1 && rounds.0 < rounds.1, "{rounds:?} rounds with 2000 states and unlimited");
-    assert!(some.makespan_s < none.makespan_s && some.makespan_s >= makespan, "makespan {:.0} s with 2000 states, {:.0} s unlimited", some.makespan_s, makespan);
-    assert_clean(&router, &planner, &some.plans);
+    let floor = budget(DEFAULT_IMPROVE_STATES).plan(&router, &req).expect("plan");
+    let rounds = (floor.improve_rounds, plan.improve_rounds);
+    assert!(rounds.0 >= 1 && rounds.0 < rounds.1, "{rounds:?} rounds with the default states and unlimited");
+    assert!(floor.makespan_s <= 1.25 * bound && floor.makespan_s >= makespan, "makespan {:.0} s with the default states, {makespan:.0} s unlimited", floor.makespan_s);
+    assert_clean(&router, &planner, &floor.plans);
     let alone = planner.independent(&router, &req).expect("independent");
     assert!(!check(router.graph(), &alone, &CheckParams::new(planner.separation_m())).is_empty(), "independent routes of 100 robots should conflict");
 }
@@ -474,26 +475,28 @@ fn a_search_past_its_stop_time_gives_up_and_one_without_finds_the_way() {
 }
 
 #[test]
-fn a_search_spends_its_work_budget_state_by_state_and_gives_up_when_it_is_gone() {
-    // The improvement's budget counts expanded states, not seconds, so
-    // the same request gets the same rounds on a busy machine and an idle
-    // one: each search takes its states from the budget it shares with
-    // the others, and gives up once none are left.
+fn a_search_ends_at_its_later_stop_only_once_its_states_are_spent() {
+    // Improvement always spends its states, whatever the clock, so the
+    // same request gets the same first rounds on a busy machine and an
+    // idle one: each search takes its states from the count it shares
+    // with the others, and only once none are left does the
+    // improvement's end stop it.
+    use std::cell::Cell;
     let router = block(4, 10, VehicleProfile::ackermann());
     let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
     let r = robot("far", behind(&router, 1, Side::Left), vec![Goal::Tree { tree_id: 37, side: Side::Right }]);
     let table = Table::new(&planner.grid, &planner.edge_sweeps);
     let ctxs = Searcher::new(&planner, &router, &table, 0, &r).contexts(&planner.legs_of(&router, &r).expect("legs").0).expect("contexts");
-    let plenty = std::cell::Cell::new(1_000_000);
-    let found = Searcher::new(&planner, &router, &table, 0, &r).spending(Some(&plenty)).plan(&ctxs).expect("a plan");
+    let past = Some(std::time::Instant::now());
+    let plenty = Cell::new(1_000_000);
+    let found = Searcher::new(&planner, &router, &table, 0, &r).working(&plenty, past).plan(&ctxs).expect("states left: the past stop does not count yet");
     let used = 1_000_000 - plenty.get();
     assert!(used > 2, "a route across the block expands more than two states, took {used}");
-    // Exactly that much is enough for the same plan, one state less is not.
-    let exact = std::cell::Cell::new(used);
-    let again = Searcher::new(&planner, &router, &table, 0, &r).spending(Some(&exact)).plan(&ctxs).expect("the same plan");
-    assert_eq!((again.arrival(), exact.get()), (found.arrival(), 0));
-    let short = std::cell::Cell::new(used - 1);
-    let stopped = Searcher::new(&planner, &router, &table, 0, &r).spending(Some(&short)).plan(&ctxs);
-    assert!(stopped.as_ref().is_err_and(|e| e.contains("work budget")), "{:?}", stopped.map(|f| f.arrival()));
-    assert_eq!(short.get(), 0);
+    let none = Cell::new(0);
+    let stopped = Searcher::new(&planner, &router, &table, 0, &r).working(&none, past).plan(&ctxs);
+    assert!(stopped.as_ref().is_err_and(|e| e.contains("time budget")), "{:?}", stopped.map(|f| f.arrival()));
+    // Without a later stop it runs to its end, and the count stays at 0.
+    let few = Cell::new(1);
+    let again = Searcher::new(&planner, &router, &table, 0, &r).working(&few, None).plan(&ctxs).expect("a plan");
+    assert_eq!((again.arrival(), few.get()), (found.arrival(), 0));
 }

@@ -458,16 +458,23 @@ fn a_robot_ahead_in_the_start_aisle_parking_on_the_way_of_the_one_behind_lets_it
     assert!(ahead_plan.length_m > alone[0].plan.length_m + 20.0, "ahead drove {:.0} m, {:.0} m alone", ahead_plan.length_m, alone[0].plan.length_m);
 }
 
-#[test]
-fn a_search_past_its_stop_time_gives_up_and_one_without_finds_the_way() {
-    // A search looks at the clock at its first state and every 256 after
-    // it: with its stop time already past, it gives up at once instead of
-    // running to its end past the budget.
+/// One Ackermann robot's search across a small block, alone: its graph,
+/// planner, spec, empty table and leg contexts.
+fn across_the_block() -> (Router, FleetPlanner, RobotSpec, Table, Vec<Ctx>) {
     let router = block(4, 10, VehicleProfile::ackermann());
     let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
     let r = robot("far", behind(&router, 1, Side::Left), vec![Goal::Tree { tree_id: 37, side: Side::Right }]);
     let table = Table::new(&planner.grid, &planner.edge_sweeps);
     let ctxs = Searcher::new(&planner, &router, &table, 0, &r).contexts(&planner.legs_of(&router, &r).expect("legs").0).expect("contexts");
+    (router, planner, r, table, ctxs)
+}
+
+#[test]
+fn a_search_past_its_stop_time_gives_up_and_one_without_finds_the_way() {
+    // A search looks at the clock at its first state and every 256 after
+    // it: with its stop time already past, it gives up at once instead of
+    // running to its end past the budget.
+    let (router, planner, r, table, ctxs) = across_the_block();
     let found = Searcher::new(&planner, &router, &table, 0, &r).until(None).plan(&ctxs);
     assert!(found.is_ok(), "{found:?}");
     let stopped = Searcher::new(&planner, &router, &table, 0, &r).until(Some(std::time::Instant::now())).plan(&ctxs);
@@ -482,11 +489,7 @@ fn a_search_ends_at_its_later_stop_only_once_its_states_are_spent() {
     // with the others, and only once none are left does the
     // improvement's end stop it.
     use std::cell::Cell;
-    let router = block(4, 10, VehicleProfile::ackermann());
-    let planner = FleetPlanner::new(&router, FleetParams::default()).expect("planner");
-    let r = robot("far", behind(&router, 1, Side::Left), vec![Goal::Tree { tree_id: 37, side: Side::Right }]);
-    let table = Table::new(&planner.grid, &planner.edge_sweeps);
-    let ctxs = Searcher::new(&planner, &router, &table, 0, &r).contexts(&planner.legs_of(&router, &r).expect("legs").0).expect("contexts");
+    let (router, planner, r, table, ctxs) = across_the_block();
     let past = Some(std::time::Instant::now());
     let plenty = Cell::new(1_000_000);
     let found = Searcher::new(&planner, &router, &table, 0, &r).working(&plenty, past).plan(&ctxs).expect("states left: the past stop does not count yet");

@@ -88,9 +88,10 @@
 //!    right after the last robot; the first round that fails twice ends
 //!    it, and so does [`FleetParams::improve_s`] once
 //!    [`FleetParams::improve_states`] search states are spent (a floor of
-//!    work, so the first rounds do not depend on the machine's speed). Robots planned late in a crowded table
-//!    wait longest, and the last to arrive is often one a repair planned
-//!    again late; planned first, it mostly drives as if alone.
+//!    work, so the first rounds do not depend on the machine's speed).
+//!    Robots planned late in a crowded table wait longest, and the last to
+//!    arrive is often one a repair planned again late; planned first, it
+//!    mostly drives as if alone.
 //!
 //! # Notes
 //! Prioritised planning is fast (each robot is one single-agent search) but

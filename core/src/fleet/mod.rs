@@ -748,7 +748,6 @@ impl FleetPlanner {
             return Err(FleetError::Invalid("the fleet planner was prepared for another graph".to_owned()));
         }
         let began = std::time::Instant::now();
-        let out_of_time = || began.elapsed().as_secs_f64() > self.params.time_budget_s;
         let legs = self.prepare(router, req)?;
         let (ctxs, alone) = self.contexts_alone(router, req, &legs)?;
         let n = req.robots.len();
@@ -772,17 +771,18 @@ impl FleetPlanner {
             let until = self.vacated_by(router, &req.robots[i]);
             base.stand(cells, 0.0, until, me);
         }
-        let stop = std::cell::Cell::new(std::time::Duration::try_from_secs_f64(self.params.time_budget_s).ok().and_then(|d| began.checked_add(d)));
+        let stop = std::time::Duration::try_from_secs_f64(self.params.time_budget_s).ok().and_then(|d| began.checked_add(d));
         let inputs = Inputs { router, req, ctxs: &ctxs, alone: &alone, start_cells: &start_cells, stop, work: std::cell::Cell::new(0), soft: std::cell::Cell::new(None) };
         let mut table = self.scratch.take().unwrap_or_else(|| base.clone());
-        let plan = self.orders(&inputs, &base, &mut table, &out_of_time);
+        let plan = self.orders(&inputs, &base, &mut table);
         self.scratch.keep(table);
         plan
     }
 
     /// Plans in priority orders, each from `base` copied into `table`,
     /// until one order plans every robot.
-    fn orders(&self, inputs: &Inputs<'_>, base: &Table, table: &mut Table, out_of_time: &dyn Fn() -> bool) -> Result<FleetPlan, FleetError> {
+    fn orders(&self, inputs: &Inputs<'_>, base: &Table, table: &mut Table) -> Result<FleetPlan, FleetError> {
+        let out_of_time = || stopped(inputs.stop, None);
         let (router, req, ctxs, alone, start_cells) = (inputs.router, inputs.req, inputs.ctxs, inputs.alone, inputs.start_cells);
         let n = req.robots.len();
         let mut prio = Priorities::new(alone, self.grid.len());
@@ -812,7 +812,7 @@ impl FleetPlanner {
                 let result = match kept.get_mut(i).and_then(Option::take).filter(|_| k < keep) {
                     Some(f) => Ok(f),
                     None if out_of_time() => Err(OUT_OF_TIME.to_owned()),
-                    None => Searcher::new(self, router, table, me, r).until(inputs.stop.get()).plan(&ctxs[i]),
+                    None => Searcher::new(self, router, table, me, r).until(inputs.stop).plan(&ctxs[i]),
                 };
                 match result {
                     Ok(f) => self.put_in(start_cells, table, &mut found, i, f),
@@ -820,7 +820,7 @@ impl FleetPlanner {
                 }
             }
             let mut planned: Vec<usize> = order.iter().copied().filter(|&i| found[i].is_some()).collect();
-            failed = self.repair(inputs, table, &mut found, &mut planned, failed, f64::INFINITY, out_of_time);
+            failed = self.repair(inputs, table, &mut found, &mut planned, failed, f64::INFINITY, &out_of_time);
             if failed.is_empty() {
                 let first_makespan_s = latest_arrival(&found);
                 let rounds = self.improve(inputs, table, &mut found, &mut planned);
@@ -884,7 +884,7 @@ impl FleetPlanner {
     fn search(&self, inputs: &Inputs<'_>, table: &Table, i: usize, deadline: f64) -> Result<Found, String> {
         Searcher::new(self, inputs.router, table, robot_id(i), &inputs.req.robots[i])
             .before(deadline)
-            .until(inputs.stop.get())
+            .until(inputs.stop)
             .working(&inputs.work, inputs.soft.get())
             .plan(&inputs.ctxs[i])
     }
@@ -995,11 +995,7 @@ impl FleetPlanner {
         let end = std::time::Duration::try_from_secs_f64(self.params.improve_s).ok().and_then(|d| std::time::Instant::now().checked_add(d));
         inputs.soft.set(end);
         inputs.work.set(self.params.improve_states);
-        let over = || {
-            let now = std::time::Instant::now();
-            let soft = inputs.soft.get().filter(|_| inputs.work.get() == 0);
-            inputs.stop.get().into_iter().chain(soft).any(|at| now >= at)
-        };
+        let over = || stopped(inputs.stop, Some((&inputs.work, inputs.soft.get())));
         let kept = self.improve_rounds(inputs, table, found, planned, bound, &over);
         inputs.soft.set(None);
         inputs.work.set(0);
@@ -1187,14 +1183,21 @@ struct Inputs<'a> {
     ctxs: &'a [Vec<Ctx>],
     alone: &'a [Alone],
     start_cells: &'a [Vec<u32>],
-    /// When searches give up (the time budget's end; the improvement's,
-    /// while it runs).
-    stop: std::cell::Cell<Option<std::time::Instant>>,
+    /// When searches give up: the time budget's end.
+    stop: Option<std::time::Instant>,
     /// Search states improvement must still expand before `soft` may
     /// stop it.
     work: std::cell::Cell<usize>,
     /// The improvement's end, once its states are spent (none outside it).
     soft: std::cell::Cell<Option<std::time::Instant>>,
+}
+
+/// Whether searches should stop now: at `hard`, or, given a floor of
+/// states and a later stop, at that stop once the states are spent.
+fn stopped(hard: Option<std::time::Instant>, floor: Option<(&std::cell::Cell<usize>, Option<std::time::Instant>)>) -> bool {
+    let soft = floor.and_then(|(work, then)| then.filter(|_| work.get() == 0));
+    let now = std::time::Instant::now();
+    hard.into_iter().chain(soft).any(|at| now >= at)
 }
 
 /// The latest arrival of the plans found (0 if none): their makespan.

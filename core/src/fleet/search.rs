@@ -217,9 +217,9 @@ impl<'a> Searcher<'a> {
     }
 
     /// The same searcher, giving up at wall-clock time `stop` (checked at
-    /// the first state and every [`STOP_CHECK_STATES`] states after it):
-    /// a search that cannot succeed
-    /// may otherwise explore every state it can reach, for seconds.
+    /// the first state and every [`STOP_CHECK_STATES`] states after it): a
+    /// search that cannot succeed may otherwise explore every state it can
+    /// reach, for seconds.
     pub(super) fn until(mut self, stop: Option<std::time::Instant>) -> Self {
         self.stop = stop;
         self
@@ -691,12 +691,8 @@ impl<'a> Searcher<'a> {
                 return Err(format!("search gave up after {} states", self.fp.params.max_states));
             }
             // At the first state and every STOP_CHECK_STATES after it.
-            if pops.is_multiple_of(STOP_CHECK_STATES) {
-                let now = std::time::Instant::now();
-                let soft = self.floor.and_then(|(work, then)| then.filter(|_| work.get() == 0));
-                if self.stop.into_iter().chain(soft).any(|at| now >= at) {
-                    return Err(super::OUT_OF_TIME.to_owned());
-                }
+            if pops.is_multiple_of(STOP_CHECK_STATES) && super::stopped(self.stop, self.floor) {
+                return Err(super::OUT_OF_TIME.to_owned());
             }
             if let Some((work, _)) = self.floor {
                 work.set(work.get().saturating_sub(1));

@@ -30,7 +30,7 @@ fn pcd(c: &mut Criterion) {
 }
 
 fn laz(c: &mut Criterion) {
-    let path = support::shared_data("las/pyfor_test.laz");
+    let path = support::test_data("las/pyfor_test.laz");
     let mut group = c.benchmark_group("read_laz");
     group.sample_size(10);
     group.throughput(Throughput::Elements(217_222));

@@ -18,8 +18,8 @@ fn main() {
         ("binary_compressed PCD, 2M points", support::cached_pcd(2_000_000, PcdEncoding::BinaryCompressed)),
         ("ascii PCD, 1M points", support::cached_pcd(1_000_000, PcdEncoding::Ascii)),
         ("LAZ, 5M synthetic points", support::cached_laz(5_000_000)),
-        ("LAZ, pyfor_test (217k points)", support::shared_data("las/pyfor_test.laz")),
-        ("LAZ, autzen_trim (110k points)", support::shared_data("las/autzen_trim.laz")),
+        ("LAZ, pyfor_test (217k points)", support::test_data("las/pyfor_test.laz")),
+        ("LAZ, autzen_trim (110k points)", support::test_data("las/autzen_trim.laz")),
     ];
     println!("{:<36} {:>12} {:>12} {:>7}", "input", "decoded MB", "peak MB", "ratio");
     for (label, path) in inputs {

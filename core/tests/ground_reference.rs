@@ -1,6 +1,6 @@
 //! Agreement with the reference Cloth Simulation Filter (the PyPI package
 //! `cloth-simulation-filter`, which `.ci/run` installs), point by point, on
-//! the real clouds in `../shared/data` at resolutions 0.5, 0.25 and 0.1.
+//! the real clouds in `tests/data` at resolutions 0.5, 0.25 and 0.1.
 //!
 //! The reference runs single-threaded (`OMP_NUM_THREADS=1`): with threads its
 //! own output changes from run to run.
@@ -9,7 +9,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::shared_data;
+use common::test_data;
 use orchard_core::ground::{classify_ground, CsfParams};
 use orchard_core::io::{read_file, ReadOptions};
 use orchard_core::PointCloud;
@@ -24,7 +24,7 @@ fn reference(cloud: &PointCloud, p: &CsfParams) -> (Vec<bool>, f64) {
 }
 
 fn load(rel: &str) -> PointCloud {
-    read_file(shared_data(rel), &ReadOptions::default()).expect("readable").cloud
+    read_file(test_data(rel), &ReadOptions::default()).expect("readable").cloud
 }
 
 /// Runs both and returns the share of points with the same label.
@@ -68,7 +68,7 @@ fn agrees_with_the_reference_on_real_clouds() {
 }
 
 fn isprs_samples() -> Vec<String> {
-    let dir: PathBuf = shared_data("isprs");
+    let dir: PathBuf = test_data("isprs");
     let mut samples: Vec<String> = std::fs::read_dir(dir)
         .expect("listable")
         .filter_map(|e| e.ok()?.file_name().into_string().ok())

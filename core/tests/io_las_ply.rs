@@ -1,8 +1,5 @@
 //! LAS/LAZ and PLY through the public `orchard_core::io` API: the real files
-//! in `shared/data/las`, round trips, truncated and mutated input.
-//!
-//! The data files are read in place from `<repo>/../shared/data`, never
-//! copied into the repository.
+//! in `tests/data/las`, round trips, truncated and mutated input.
 
 mod common;
 
@@ -20,7 +17,7 @@ use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
 
 fn data(name: &str) -> PathBuf {
-    common::shared_data(&format!("las/{name}"))
+    common::test_data(&format!("las/{name}"))
 }
 
 fn load(name: &str) -> LoadedCloud {

@@ -1,11 +1,11 @@
-//! PCD reading and writing: the real files in `../shared/data`, round trips,
+//! PCD reading and writing: the real files in `tests/data`, round trips,
 //! and corrupted input.
 
 mod common;
 
 use std::io::Cursor;
 
-use common::{corruptions, shared_data};
+use common::{corruptions, test_data};
 use orchard_core::io::{read, read_file, write_pcd_to, Format, PcdEncoding, ReadError, ReadOptions};
 use orchard_core::PointCloud;
 use proptest::prelude::*;
@@ -14,7 +14,7 @@ const ISPRS: [&str; 15] = ["11", "12", "21", "22", "23", "24", "31", "41", "42",
 
 #[test]
 fn close_range_orchard_scan_reads_every_point() {
-    let loaded = read_file(shared_data("orchard_scans/orchard.pcd"), &ReadOptions::default()).expect("readable");
+    let loaded = read_file(test_data("orchard_scans/orchard.pcd"), &ReadOptions::default()).expect("readable");
     assert_eq!(loaded.cloud.len(), 72_748);
     assert_eq!(loaded.format, Format::Pcd { encoding: PcdEncoding::Binary, width: 72_748, height: 1 });
     let b = loaded.cloud.bounds().expect("non-empty");
@@ -23,7 +23,7 @@ fn close_range_orchard_scan_reads_every_point() {
 
 #[test]
 fn ouster_frame_drops_its_no_return_points() {
-    let loaded = read_file(shared_data("orchard_scans/orchard_colored.pcd"), &ReadOptions::default()).expect("readable");
+    let loaded = read_file(test_data("orchard_scans/orchard_colored.pcd"), &ReadOptions::default()).expect("readable");
     assert_eq!(loaded.stats.points_in_file, 128 * 512);
     assert_eq!(loaded.stats.dropped_no_return, 17_673);
     assert_eq!(loaded.cloud.len(), 128 * 512 - 17_673);
@@ -36,9 +36,9 @@ fn ouster_frame_drops_its_no_return_points() {
 #[test]
 fn isprs_compressed_samples_match_their_labelled_text() {
     for s in ISPRS {
-        let full = read_file(shared_data(&format!("isprs/samp{s}-utm.pcd")), &ReadOptions::default()).expect("readable");
-        let ground = read_file(shared_data(&format!("isprs/samp{s}-utm-ground.pcd")), &ReadOptions::default()).expect("readable");
-        let text = std::fs::read_to_string(shared_data(&format!("isprs/samp{s}_labeled.txt"))).expect("readable");
+        let full = read_file(test_data(&format!("isprs/samp{s}-utm.pcd")), &ReadOptions::default()).expect("readable");
+        let ground = read_file(test_data(&format!("isprs/samp{s}-utm-ground.pcd")), &ReadOptions::default()).expect("readable");
+        let text = std::fs::read_to_string(test_data(&format!("isprs/samp{s}_labeled.txt"))).expect("readable");
         let rows: Vec<[f64; 4]> = text
             .lines()
             .map(|l| {
@@ -127,8 +127,8 @@ proptest! {
 #[test]
 fn corrupted_pcd_files_give_errors_not_panics() {
     let mut inputs = vec![
-        std::fs::read(shared_data("orchard_scans/orchard.pcd")).expect("readable"),
-        std::fs::read(shared_data("isprs/samp24-utm.pcd")).expect("readable"),
+        std::fs::read(test_data("orchard_scans/orchard.pcd")).expect("readable"),
+        std::fs::read(test_data("isprs/samp24-utm.pcd")).expect("readable"),
     ];
     let small = PointCloud::from_columns(vec![1.0, 2.0], vec![3.0, 4.0], vec![5.0, 6.0], Some(vec![7.0, 8.0])).expect("columns");
     let mut ascii = Vec::new();
@@ -153,7 +153,7 @@ fn corrupted_pcd_files_give_errors_not_panics() {
 
 #[test]
 fn truncated_real_file_reports_claim_beyond_file() {
-    let bytes = std::fs::read(shared_data("orchard_scans/orchard.pcd")).expect("readable");
+    let bytes = std::fs::read(test_data("orchard_scans/orchard.pcd")).expect("readable");
     let cut = bytes.len() - 1000;
     let err = read(Cursor::new(bytes[..cut].to_vec()), "orchard.pcd", &ReadOptions::default()).unwrap_err();
     match err {
@@ -168,6 +168,6 @@ fn truncated_real_file_reports_claim_beyond_file() {
 
 #[test]
 fn point_limit_is_enforced_before_reading() {
-    let err = read_file(shared_data("orchard_scans/orchard.pcd"), &ReadOptions { max_points: 1000 }).unwrap_err();
+    let err = read_file(test_data("orchard_scans/orchard.pcd"), &ReadOptions { max_points: 1000 }).unwrap_err();
     assert!(matches!(err, ReadError::TooManyPoints { claimed_points: 72_748, limit: 1000, .. }), "{err}");
 }

@@ -7,15 +7,16 @@ fn orchard() -> Command {
     Command::new(env!("CARGO_BIN_EXE_orchard"))
 }
 
-fn shared_data(rel: &str) -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(rel);
-    assert!(p.exists(), "shared test data missing: {}", p.display());
+/// A real cloud in the repository's `tests/data`.
+fn test_data(rel: &str) -> PathBuf {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data").join(rel);
+    assert!(p.exists(), "test data missing: {}", p.display());
     p
 }
 
 #[test]
 fn info_describes_a_real_pcd() {
-    let out = orchard().arg("info").arg(shared_data("orchard_scans/orchard_colored.pcd")).output().expect("runs");
+    let out = orchard().arg("info").arg(test_data("orchard_scans/orchard_colored.pcd")).output().expect("runs");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("PCD binary"), "{text}");
@@ -29,7 +30,7 @@ fn output_into_a_closed_pipe_ends_quietly() {
     // (the file is read first), so every write fails with a broken pipe.
     let mut child = orchard()
         .arg("info")
-        .arg(shared_data("orchard_scans/orchard_colored.pcd"))
+        .arg(test_data("orchard_scans/orchard_colored.pcd"))
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -43,7 +44,7 @@ fn output_into_a_closed_pipe_ends_quietly() {
 
 #[test]
 fn info_json_is_machine_readable() {
-    let out = orchard().arg("info").arg("--json").arg(shared_data("isprs/samp11-utm.pcd")).output().expect("runs");
+    let out = orchard().arg("info").arg("--json").arg(test_data("isprs/samp11-utm.pcd")).output().expect("runs");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("valid JSON");
     assert_eq!(v["points"], 38_010);

@@ -1,5 +1,5 @@
 //! Benchmark inputs shared by the io benches: seeded synthetic clouds written
-//! once to a cache folder, and the real files in `../shared/data`.
+//! once to a cache folder, and the real files in the repository's `tests/data`.
 #![allow(dead_code)]
 
 use std::path::PathBuf;
@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use orchard_core::io::{write_las, write_pcd, LasWriteOptions, PcdEncoding};
 use orchard_core::PointCloud;
 
-/// A file in the shared real-data folder.
-pub(crate) fn shared_data(rel: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(rel)
+/// A file in the repository's real-data folder (`tests/data`).
+pub(crate) fn test_data(rel: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data").join(rel)
 }
 
 /// A seeded cloud of `n` points with intensity, spread over a 100 m x 100 m

@@ -3,12 +3,13 @@
 
 use std::path::PathBuf;
 
-/// A file in the shared real-data folder (`<repo>/../shared/data`). Fails
-/// the test, with the path, if the folder is missing: these tests are the
-/// proof that the readers open real files, so they never skip silently.
-pub fn shared_data(rel: &str) -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(rel);
-    assert!(p.exists(), "shared test data missing: {} (the repository expects ../shared/data beside it)", p.display());
+/// A file in the repository's real-data folder (`tests/data`, sources and
+/// licences in its README). Fails the test, with the path, if the file is
+/// missing: these tests are the proof that the readers open real files, so
+/// they never skip silently.
+pub fn test_data(rel: &str) -> PathBuf {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data").join(rel);
+    assert!(p.exists(), "test data missing: {} (tests/data is part of the repository)", p.display());
     p
 }
 

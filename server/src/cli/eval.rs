@@ -75,7 +75,7 @@ pub(crate) struct EvalGroundArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Folder of ISPRS samples (`sampNN-utm.pcd` with `sampNN_labeled.txt`); none to skip.
-    #[arg(long, default_value = "../shared/data/isprs")]
+    #[arg(long, default_value = "tests/data/isprs")]
     isprs: PathBuf,
     /// Cloth resolution for the airborne ISPRS samples, metres (the CSF paper's).
     #[arg(long, default_value_t = 1.0)]

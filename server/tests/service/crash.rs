@@ -1,40 +1,12 @@
 //! Kill -9 in the middle of a job, start again: the job finishes, the upload
 //! is intact, and no half-written version ever shows.
 
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
 use crate::helpers::simulated_map;
-
-struct Server {
-    child: Child,
-    base: String,
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("free port")
-}
-
-async fn start(dir: &std::path::Path, port: u16, client: &reqwest::Client) -> Server {
-    let child = Command::new(env!("CARGO_BIN_EXE_orchard"))
-        .args(["serve", "--bind", &format!("127.0.0.1:{port}"), "--workers", "1"])
-        .arg("--data-dir")
-        .arg(dir)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("orchard serve starts");
-    let base = format!("http://127.0.0.1:{port}");
-    let t = Instant::now();
-    while client.get(format!("{base}/v1/health")).send().await.is_err() {
-        assert!(t.elapsed() < Duration::from_secs(30), "server did not come up");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    Server { child, base }
-}
+use crate::process::{free_port, ServerProcess};
 
 async fn job(client: &reqwest::Client, base: &str, id: &str) -> Value {
     client.get(format!("{base}/v1/jobs/{id}")).send().await.expect("job").json().await.expect("json")
@@ -48,7 +20,7 @@ async fn a_job_killed_mid_run_is_requeued_and_finishes_after_restart() {
     let map = simulated_map(60.0, 11);
 
     // Arrange: upload, wait until the job runs past its first stage
-    let mut server = start(dir.path(), port, &client).await;
+    let mut server = ServerProcess::start(dir.path(), port, &[]).await;
     let up: Value = client
         .post(format!("{}/v1/maps?name=crash.pcd", server.base))
         .body(map.clone())
@@ -71,9 +43,7 @@ async fn a_job_killed_mid_run_is_requeued_and_finishes_after_restart() {
     }
 
     // Act: kill -9, restart on the same data folder
-    server.child.kill().expect("kill -9");
-    server.child.wait().expect("reaped");
-    let server = start(dir.path(), port, &client).await;
+    server.restart().await;
 
     // Assert: no version is visible before the re-run commits, and then exactly one
     let (_, first) = (0, client.get(format!("{}/v1/maps/{map_id}", server.base)).send().await.expect("map").json::<Value>().await.expect("json"));
@@ -101,7 +71,5 @@ async fn a_job_killed_mid_run_is_requeued_and_finishes_after_restart() {
     // The upload is intact: the same bytes are recognised as the same map.
     let again = client.post(format!("{}/v1/maps", server.base)).body(map).send().await.expect("again");
     assert_eq!(again.status().as_u16(), 200);
-    let mut child = server.child;
-    let _ = child.kill();
-    let _ = child.wait();
+    server.kill();
 }

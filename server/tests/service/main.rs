@@ -9,5 +9,6 @@ mod fleet;
 mod helpers;
 mod ops;
 mod pipeline;
+mod process;
 mod recording;
 mod spec;

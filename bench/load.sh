@@ -6,8 +6,10 @@
 #
 #   cargo build --release --features rerun -p orchard-server && bash bench/load.sh
 #
-# Needs `oha` (cargo install oha --locked; found on PATH, in ~/.cargo/bin, in
-# /tmp/oha/bin, or named by OHA=...), curl and python3. Every request goes to
+# Needs the load generator `oha` (found on PATH, in ~/.cargo/bin, in
+# target/tools/bin, or named by OHA=...; otherwise the script installs oha
+# 1.17.0, the newest that builds with this toolchain, into target/tools with
+# `cargo install`), curl and python3. Every request goes to
 # 127.0.0.1; each load run is bounded in requests and time. The server runs
 # with its defaults (rate limit on, INFO request logs to a file), one worker.
 # DURATION (default 10s), CONNECTIONS (default 32) and RATE (requests/s
@@ -19,10 +21,15 @@ duration=${DURATION:-10s}
 connections=${CONNECTIONS:-32}
 rate=${RATE:-5000}
 oha=${OHA:-$(command -v oha || true)}
-for candidate in "$HOME/.cargo/bin/oha" /tmp/oha/bin/oha; do
+oha_version=1.17.0
+for candidate in "$HOME/.cargo/bin/oha" target/tools/bin/oha; do
   [[ -n "$oha" ]] || { [[ -x "$candidate" ]] && oha=$candidate; }
 done
-[[ -n "$oha" ]] || { echo "install oha: cargo install oha --locked" >&2; exit 1; }
+if [[ -z "$oha" ]]; then
+  echo "installing oha $oha_version into target/tools (once; a few minutes)" >&2
+  cargo install oha --version "$oha_version" --root target/tools >&2
+  oha=target/tools/bin/oha
+fi
 [[ -x "$bin" ]] || { echo "build first: cargo build --release --features rerun -p orchard-server" >&2; exit 1; }
 running=$(pgrep -c rustc || true)
 [[ "$running" == 0 ]] || echo "warning: $running rustc processes are running; figures will be low" >&2

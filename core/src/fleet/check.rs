@@ -280,3 +280,116 @@ pub fn check(graph: &NavGraph, plans: &[RobotPlan], params: &CheckParams) -> Vec
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    //! One rule at a time on a hand-made block: two rows along x at y = 0
+    //! and y = 6, one single-lane aisle between them (centre y = 3, driven
+    //! towards +x only), headlands beyond x = 0 and x = 40. Each rule has a
+    //! plan that must break it and a near miss that must not.
+    use std::f32::consts::FRAC_PI_2;
+
+    use super::*;
+    use crate::fleet::TimedPose;
+    use crate::graph::{Pose, RowFootprint, VehicleProfile};
+
+    const SEPARATION_M: f32 = 2.0;
+
+    fn block() -> NavGraph {
+        let row = |id, y| RowFootprint { id, polyline: vec![[0.0, y], [40.0, y]], half_width_m: 0.8 };
+        let lane = Lane { corridor_id: 0, centreline: vec![[0.0, 3.0], [40.0, 3.0]], half_width_m: 1.2, forward: true, backward: false };
+        NavGraph {
+            origin: [0.0; 3],
+            vehicle: VehicleProfile::differential_drive(),
+            direction: [1.0, 0.0],
+            nodes: Vec::new(),
+            edges: Vec::new(),
+            rows: vec![row(0, 0.0), row(1, 6.0)],
+            lanes: vec![lane],
+            bounds: [-20.0, -20.0, 60.0, 30.0],
+        }
+    }
+
+    /// A plan through `poses` (x, y, heading, t), resting only at its ends.
+    fn plan(robot: &str, poses: &[(f32, f32, f32, f64)]) -> RobotPlan {
+        let path: Vec<TimedPose> = poses.iter().map(|&(x, y, h, t)| TimedPose::new(x, y, h, t)).collect();
+        let (first, last) = (path[0], path[path.len() - 1]);
+        RobotPlan {
+            robot: robot.to_owned(),
+            waits: Vec::new(),
+            goal_arrivals_s: vec![last.t],
+            arrival_s: last.t,
+            total_time_s: last.t - first.t,
+            wait_s: 0.0,
+            length_m: 0.0,
+            independent_s: last.t - first.t,
+            rests: vec![Pose::new(first.x, first.y, first.heading), Pose::new(last.x, last.y, last.heading)],
+            path,
+        }
+    }
+
+    fn kinds(plans: &[RobotPlan]) -> Vec<ConflictKind> {
+        check(&block(), plans, &CheckParams::new(SEPARATION_M)).into_iter().map(|c| c.kind).collect()
+    }
+
+    #[test]
+    fn robots_closer_than_the_separation_are_too_close_unless_a_row_stands_between() {
+        let parked = |id, x, y| plan(id, &[(x, y, 0.0, 0.0), (x, y, 0.0, 10.0)]);
+        assert_eq!(kinds(&[parked("a", -10.0, 3.0), parked("b", -10.0, 4.5)]), vec![ConflictKind::TooClose]);
+        assert!(kinds(&[parked("a", -10.0, 3.0), parked("b", -10.0, 5.5)]).is_empty());
+        // 1.2 m apart, but on either side of the row at y = 6.
+        assert!(kinds(&[parked("a", 20.0, 5.4), parked("b", 20.0, 6.6)]).is_empty());
+    }
+
+    #[test]
+    fn opposite_ways_in_one_single_lane_aisle_is_head_on() {
+        let east = plan("east", &[(-2.0, 3.0, 0.0, 0.0), (42.0, 3.0, 0.0, 44.0)]);
+        let west = plan("west", &[(42.0, 3.0, std::f32::consts::PI, 0.0), (-2.0, 3.0, std::f32::consts::PI, 44.0)]);
+        let found = kinds(&[east.clone(), west]);
+        assert!(found.contains(&ConflictKind::HeadOn), "{found:?}");
+        // The same way, 10 m apart: nothing.
+        let follower = plan("follower", &[(-12.0, 3.0, 0.0, 0.0), (32.0, 3.0, 0.0, 44.0)]);
+        assert!(kinds(&[east, follower]).is_empty());
+    }
+
+    #[test]
+    fn coming_near_a_robot_while_it_turns_shares_its_turn_area() {
+        // "a" pivots at (-5, 10) from t = 0 to 4, then drives to (-5, 30).
+        let a = plan("a", &[(-5.0, 10.0, 0.0, 0.0), (-5.0, 10.0, FRAC_PI_2, 4.0), (-5.0, 30.0, FRAC_PI_2, 24.0)]);
+        // "b" crosses the pivot point at t = 2, during the pivot ...
+        let during = plan("b", &[(-25.0, 10.0, 0.0, -18.0), (15.0, 10.0, 0.0, 22.0)]);
+        let found = kinds(&[a.clone(), during]);
+        assert!(found.contains(&ConflictKind::SharedTurn), "{found:?}");
+        // ... or at t = 14, long after it, when "a" is 10 m up the headland.
+        let after = plan("b", &[(-25.0, 10.0, 0.0, -6.0), (15.0, 10.0, 0.0, 34.0)]);
+        assert!(kinds(&[a, after]).is_empty());
+    }
+
+    #[test]
+    fn stopping_between_two_turning_motions_is_a_wait_in_a_turn() {
+        // Quarter circles of radius 2 m around (-10, 12), sampled every 15 degrees.
+        let arc = |from: f32, to: f32, t0: f64| -> Vec<(f32, f32, f32, f64)> {
+            (0..=6)
+                .map(|k| {
+                    let a = from + (to - from) * k as f32 / 6.0;
+                    (-10.0 + 2.0 * a.cos(), 12.0 + 2.0 * a.sin(), a + FRAC_PI_2, t0 + f64::from(k) * 0.5)
+                })
+                .collect()
+        };
+        let mut stop = arc(-FRAC_PI_2, 0.0, 0.0);
+        stop.extend(arc(0.0, FRAC_PI_2, 8.0)); // 5 s still at the joint
+        assert_eq!(kinds(&[plan("a", &stop)]), vec![ConflictKind::WaitInTurn]);
+        let mut smooth = arc(-FRAC_PI_2, 0.0, 0.0);
+        smooth.extend(arc(0.0, FRAC_PI_2, 3.0).into_iter().skip(1));
+        assert!(kinds(&[plan("a", &smooth)]).is_empty());
+    }
+
+    #[test]
+    fn stopping_inside_an_aisle_away_from_the_goal_is_a_wait_in_the_aisle() {
+        let stop = plan("a", &[(-2.0, 3.0, 0.0, 0.0), (20.0, 3.0, 0.0, 22.0), (20.0, 3.0, 0.0, 30.0), (42.0, 3.0, 0.0, 52.0)]);
+        assert_eq!(kinds(&[stop]), vec![ConflictKind::WaitInAisle]);
+        // Stopping at its goal in the aisle is what a goal is for.
+        let goal = plan("a", &[(-2.0, 3.0, 0.0, 0.0), (20.0, 3.0, 0.0, 22.0), (20.0, 3.0, 0.0, 30.0)]);
+        assert!(kinds(&[goal]).is_empty());
+    }
+}

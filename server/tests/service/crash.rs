@@ -46,8 +46,8 @@ async fn a_job_killed_mid_run_is_requeued_and_finishes_after_restart() {
     server.restart().await;
 
     // Assert: no version is visible before the re-run commits, and then exactly one
-    let (_, first) = (0, client.get(format!("{}/v1/maps/{map_id}", server.base)).send().await.expect("map").json::<Value>().await.expect("json"));
-    assert!(first["versions"].as_array().is_some_and(|v| v.len() <= 1));
+    let first: Value = client.get(format!("{}/v1/maps/{map_id}", server.base)).send().await.expect("map").json().await.expect("json");
+    assert!(first["versions"].as_array().is_some_and(|v| v.len() <= 1), "{first}");
     let t = Instant::now();
     let done = loop {
         let j = job(&client, &server.base, &job_id).await;
@@ -67,7 +67,10 @@ async fn a_job_killed_mid_run_is_requeued_and_finishes_after_restart() {
     assert_eq!(m["versions"].as_array().map(Vec::len), Some(1), "{m}");
     assert_eq!(m["size_bytes"].as_u64(), Some(map.len() as u64));
     let trees: Value = client.get(format!("{}/v1/maps/{map_id}/trees", server.base)).send().await.expect("trees").json().await.expect("json");
-    assert_eq!(trees["trees"].as_array().map(Vec::len) as Option<usize>, m["counts"]["trees"].as_u64().map(|n| n as usize));
+    let listed = trees["trees"].as_array().map(Vec::len).expect("the trees answer lists trees");
+    let counted = m["counts"]["trees"].as_u64().expect("the map counts its trees");
+    assert!(listed > 0, "no trees after the re-run: {trees}");
+    assert_eq!(listed as u64, counted, "{m}");
     // The upload is intact: the same bytes are recognised as the same map.
     let again = client.post(format!("{}/v1/maps", server.base)).body(map).send().await.expect("again");
     assert_eq!(again.status().as_u16(), 200);

@@ -81,7 +81,8 @@ async fn a_fleet_gets_timed_plans_and_bad_fleets_name_their_robots() {
         assert!(path.len() >= 2, "{p}");
         let times: Vec<f64> = path.iter().map(|q| q["t"].as_f64().expect("t")).collect();
         assert!(times.windows(2).all(|w| w[1] >= w[0] - 1e-9), "{times:?}");
-        assert!(p["total_time_s"].as_f64() >= p["independent_s"].as_f64().map(|t| t - 1e-6));
+        let (total, alone) = (p["total_time_s"].as_f64().expect("total_time_s"), p["independent_s"].as_f64().expect("independent_s"));
+        assert!(total >= alone - 1e-6 && alone > 0.0, "{p}");
     }
     let (makespan, bound) = (plan["makespan_s"].as_f64().expect("makespan"), plan["lower_bound_makespan_s"].as_f64().expect("bound"));
     assert!(makespan >= bound - 1e-6 && bound > 0.0, "{makespan} vs {bound}");
